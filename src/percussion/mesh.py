@@ -1,0 +1,176 @@
+"""Quadrilateral meshes (stage 2 of the data flow: scenario -> **mesh** -> operators).
+
+A :class:`QuadMesh` is a set of nodes and counter-clockwise quadrilateral cells. It is
+checked on construction: every cell must have a positive Jacobian determinant at its
+four corners (convex, positively oriented, not degenerate), or a :class:`MeshError`
+names the offending cells.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["MeshError", "QuadMesh", "rectangle", "from_arrays", "read"]
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be used: inverted, degenerate or not quadrilateral."""
+
+
+@dataclass(frozen=True, eq=False)
+class QuadMesh:
+    """Nodes ``(n_nodes, 2)`` and counter-clockwise Q1 cells ``(n_cells, 4)``."""
+
+    nodes: np.ndarray
+    cells: np.ndarray
+
+    def __post_init__(self) -> None:
+        nodes = np.ascontiguousarray(self.nodes, dtype=float)
+        cells = np.ascontiguousarray(self.cells, dtype=np.int64)
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "cells", cells)
+        _check(nodes, cells)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.nodes.shape[0]
+
+    @property
+    def n_cells(self) -> int:
+        return self.cells.shape[0]
+
+    @cached_property
+    def cell_areas(self) -> np.ndarray:
+        """Exact areas of the cells (shoelace formula)."""
+        x = self.nodes[self.cells, 0]
+        y = self.nodes[self.cells, 1]
+        return 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+
+    @cached_property
+    def cell_centroids(self) -> np.ndarray:
+        return self.nodes[self.cells].mean(axis=1)
+
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """Cell edges ``(n_cells, 4, 2)``: edge ``i`` joins local nodes ``i`` and ``i+1``."""
+        return np.stack([self.cells, np.roll(self.cells, -1, axis=1)], axis=2)
+
+    @cached_property
+    def boundary_facets(self) -> np.ndarray:
+        """Boundary edges ``(n_facets, 2)``, oriented with the body on their left."""
+        e = self.edges.reshape(-1, 2)
+        key = np.sort(e, axis=1)
+        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        return e[counts[inverse.ravel()] == 1]
+
+    @cached_property
+    def boundary_nodes(self) -> np.ndarray:
+        return np.unique(self.boundary_facets)
+
+    @cached_property
+    def cell_neighbours(self) -> np.ndarray:
+        """Pairs ``(n_pairs, 2)`` of cells that share an edge."""
+        e = self.edges.reshape(-1, 2)
+        key = np.sort(e, axis=1)
+        order = np.lexsort((key[:, 1], key[:, 0]))
+        ks = key[order]
+        same = np.all(ks[1:] == ks[:-1], axis=1)
+        first = order[:-1][same] // 4
+        second = order[1:][same] // 4
+        return np.stack([first, second], axis=1)
+
+    @property
+    def h(self) -> float:
+        """Mean element size ``h̄ = sqrt(mean cell area)``."""
+        return float(np.sqrt(self.cell_areas.mean()))
+
+    @property
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.nodes.min(axis=0), self.nodes.max(axis=0)
+
+
+def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
+    if nodes.ndim != 2 or nodes.shape[1] != 2:
+        raise MeshError(f"nodes must have shape (n, 2), got {nodes.shape}")
+    if cells.ndim != 2 or cells.shape[1] != 4:
+        raise MeshError(f"cells must be quadrilaterals with shape (m, 4), got {cells.shape}")
+    if cells.shape[0] == 0:
+        raise MeshError("the mesh has no cells")
+    if not np.all(np.isfinite(nodes)):
+        raise MeshError("node coordinates contain NaN or inf")
+    if cells.min() < 0 or cells.max() >= nodes.shape[0]:
+        raise MeshError("cells refer to nodes that do not exist")
+    if np.any(np.sort(cells, axis=1)[:, 1:] == np.sort(cells, axis=1)[:, :-1]):
+        bad = np.nonzero(np.any(np.sort(cells, axis=1)[:, 1:] == np.sort(cells, axis=1)[:, :-1], axis=1))[0]
+        raise MeshError(f"{bad.size} cell(s) repeat a node, e.g. cell {bad[0]}: {cells[bad[0]].tolist()}")
+    # Jacobian determinant of the bilinear map at each corner = cross product of the
+    # two edges leaving the corner; all four positive <=> convex and counter-clockwise.
+    p = nodes[cells]
+    nxt = np.roll(p, -1, axis=1) - p
+    prv = np.roll(p, 1, axis=1) - p
+    det = nxt[..., 0] * prv[..., 1] - nxt[..., 1] * prv[..., 0]
+    scale = np.max(np.abs(det), axis=1, keepdims=True)
+    bad = np.nonzero(np.any(det <= 1e-12 * np.maximum(scale, np.finfo(float).tiny), axis=1))[0]
+    if bad.size:
+        kind = "inverted (clockwise)" if np.all(det[bad[0]] < 0) else "degenerate or non-convex"
+        raise MeshError(
+            f"{bad.size} cell(s) have a non-positive Jacobian; cell {bad[0]} is {kind}: "
+            f"nodes {cells[bad[0]].tolist()} at {np.round(p[bad[0]], 6).tolist()}"
+        )
+
+
+def from_arrays(nodes, cells) -> QuadMesh:
+    """A checked mesh from node coordinates and counter-clockwise quadrilateral cells."""
+    return QuadMesh(np.asarray(nodes, dtype=float), np.asarray(cells, dtype=np.int64))
+
+
+def rectangle(length: float, height: float, nx: int, ny: int, origin=(0.0, 0.0)) -> QuadMesh:
+    """Structured ``nx × ny`` mesh of ``[x0, x0+length] × [y0, y0+height]``.
+
+    Node ``(i, j)`` (column ``i``, row ``j``) has number ``j * (nx + 1) + i``.
+    """
+    if not (length > 0 and height > 0):
+        raise MeshError(f"rectangle needs positive length and height, got {length}, {height}")
+    if int(nx) != nx or int(ny) != ny or nx < 1 or ny < 1:
+        raise MeshError(f"rectangle needs integer nx, ny >= 1, got {nx}, {ny}")
+    nx, ny = int(nx), int(ny)
+    x = origin[0] + np.linspace(0.0, length, nx + 1)
+    y = origin[1] + np.linspace(0.0, height, ny + 1)
+    X, Y = np.meshgrid(x, y)
+    nodes = np.column_stack([X.ravel(), Y.ravel()])
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    n0 = (j * (nx + 1) + i).ravel()
+    cells = np.column_stack([n0, n0 + 1, n0 + nx + 2, n0 + nx + 1])
+    return QuadMesh(nodes, cells)
+
+
+def read(path: str | Path) -> QuadMesh:
+    """Read the quadrilateral cells of any mesh file meshio reads (.msh, .vtu, .xdmf, ...).
+
+    Only nodes used by a quadrilateral are kept; clockwise cells are reoriented.
+    """
+    import meshio
+
+    path = Path(path)
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # meshio raises many kinds
+        raise MeshError(f"cannot read mesh file {path}: {exc}") from exc
+    quads = [b.data for b in m.cells if b.type == "quad"]
+    if not quads:
+        kinds = sorted({b.type for b in m.cells})
+        raise MeshError(f"mesh file {path} has no quadrilateral cells (it has {kinds})")
+    cells = np.concatenate(quads).astype(np.int64)
+    used, cells = np.unique(cells, return_inverse=True)
+    cells = cells.reshape(-1, 4)
+    nodes = np.asarray(m.points, dtype=float)[used, :2]
+    p = nodes[cells]
+    signed = 0.5 * np.sum(
+        p[..., 0] * np.roll(p[..., 1], -1, axis=1) - np.roll(p[..., 0], -1, axis=1) * p[..., 1], axis=1
+    )
+    cells[signed < 0] = cells[signed < 0][:, ::-1]
+    return QuadMesh(nodes, cells)
