@@ -1,0 +1,152 @@
+"""Fragments: the pieces a collision breaks a body into, and their rigid motions.
+
+A cell is *sound* when the mean of β+ over its four nodes exceeds a threshold; the
+fragments are the connected components of the sound cells, two cells being connected
+when they share an edge. Each fragment's velocity U+ is fitted in the least-squares
+sense by a rigid motion ``U(x) ≈ v + ω e_z × (x − x_c)`` with the 2×2 Gauss rule.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ..mesh import QuadMesh
+
+__all__ = ["Fragment", "cell_mean", "find_fragments"]
+
+_G = 1.0 / np.sqrt(3.0)
+# Gauss points (ξ, η) of the reference square [−1, 1]², all weights 1.
+_GAUSS = np.array([[-_G, -_G], [_G, -_G], [_G, _G], [-_G, _G]])
+_CORNERS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+# Bilinear shape functions N_a = (1 + ξ_a ξ)(1 + η_a η)/4 and their derivatives,
+# indexed [gauss point, node] (and [.., derivative] for the gradient).
+_N = 0.25 * (1 + _GAUSS[:, None, 0] * _CORNERS[None, :, 0]) * (1 + _GAUSS[:, None, 1] * _CORNERS[None, :, 1])
+_DN = 0.25 * np.stack(
+    [
+        _CORNERS[None, :, 0] * (1 + _GAUSS[:, None, 1] * _CORNERS[None, :, 1]),
+        _CORNERS[None, :, 1] * (1 + _GAUSS[:, None, 0] * _CORNERS[None, :, 0]),
+    ],
+    axis=-1,
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Fragment:
+    """A connected piece of sound cells and its rigid motion ``v + ω e_z × (x − centroid)``.
+
+    ``residual = ‖U+ − fit‖ / ‖U+‖`` in the area-weighted L² norm over the fragment
+    (0 when U+ ≡ 0 there).
+    """
+
+    id: int
+    cells: np.ndarray
+    area: float
+    centroid: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: float
+    residual: float
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary (plain floats and lists)."""
+        return {
+            "id": int(self.id),
+            "n_cells": int(self.cells.size),
+            "area": float(self.area),
+            "centroid": [float(c) for c in self.centroid],
+            "velocity": [float(c) for c in self.velocity],
+            "angular_velocity": float(self.angular_velocity),
+            "fit_residual": float(self.residual),
+        }
+
+
+def cell_mean(mesh: QuadMesh, nodal: np.ndarray) -> np.ndarray:
+    """Mean of a nodal field over each cell's four nodes, ``(m,)`` (or ``(m, k)``)."""
+    nodal = np.asarray(nodal, dtype=float)
+    if nodal.shape[0] != mesh.n_nodes:
+        raise ValueError(f"nodal field has {nodal.shape[0]} values, the mesh has {mesh.n_nodes} nodes")
+    return nodal[mesh.cells].mean(axis=1)
+
+
+def find_fragments(
+    mesh: QuadMesh, beta_plus: np.ndarray, U_plus: np.ndarray, threshold: float = 0.5
+) -> tuple[list[Fragment], np.ndarray]:
+    """Fragments of the cells with ``cell_mean(β+) > threshold`` and their rigid fits.
+
+    Returns the fragments, sorted by decreasing area (ties: smallest cell index first)
+    with ids ``0..n−1`` in that order, and ``fragment_id (m,)``: the id of each cell's
+    fragment, −1 for broken cells. With Gauss points ``x_g``, weights ``w_g = det J``
+    and ``d = x_g − x_c``:
+
+        x_c = Σ w x / Σ w,   v = Σ w U / Σ w,   ω = Σ w (d_x U_y − d_y U_x) / Σ w |d|².
+    """
+    beta_plus = np.asarray(beta_plus, dtype=float)
+    U_plus = np.asarray(U_plus, dtype=float)
+    if beta_plus.shape != (mesh.n_nodes,):
+        raise ValueError(f"beta_plus must have shape ({mesh.n_nodes},), got {beta_plus.shape}")
+    if U_plus.shape != (mesh.n_nodes, 2):
+        raise ValueError(f"U_plus must have shape ({mesh.n_nodes}, 2), got {U_plus.shape}")
+
+    sound = np.flatnonzero(cell_mean(mesh, beta_plus) > threshold)
+    fragment_id = np.full(mesh.n_cells, -1, dtype=np.int64)
+    if sound.size == 0:
+        return [], fragment_id
+
+    # Components of the graph of sound cells linked by shared edges.
+    pairs = mesh.cell_neighbours
+    local = np.full(mesh.n_cells, -1, dtype=np.int64)
+    local[sound] = np.arange(sound.size)
+    a, b = local[pairs[:, 0]], local[pairs[:, 1]]
+    keep = (a >= 0) & (b >= 0)
+    graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(sound.size, sound.size))
+    n, label = connected_components(graph, directed=False)
+
+    # Order the components: decreasing area, then smallest cell index.
+    area = np.bincount(label, mesh.cell_areas[sound], minlength=n)
+    first = np.full(n, mesh.n_cells, dtype=np.int64)
+    np.minimum.at(first, label, sound)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.lexsort((first, -area))] = np.arange(n)
+    label = rank[label]
+    area = area[np.argsort(rank)]
+    fragment_id[sound] = label
+
+    # Gauss-point positions, velocities and weights of the sound cells: (k, 4, ...).
+    xe = mesh.nodes[mesh.cells[sound]]
+    X = np.einsum("ga,kai->kgi", _N, xe)
+    U = np.einsum("ga,kai->kgi", _N, U_plus[mesh.cells[sound]])
+    J = np.einsum("gad,kai->kgid", _DN, xe)
+    w = (J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]).ravel()
+    X, U = X.reshape(-1, 2), U.reshape(-1, 2)
+    g = np.repeat(label, 4)
+
+    def total(f: np.ndarray) -> np.ndarray:
+        return np.bincount(g, w * f, minlength=n)
+
+    W = total(np.ones_like(w))
+    xc = np.column_stack([total(X[:, 0]), total(X[:, 1])]) / W[:, None]
+    v = np.column_stack([total(U[:, 0]), total(U[:, 1])]) / W[:, None]
+    d = X - xc[g]
+    omega = total(d[:, 0] * U[:, 1] - d[:, 1] * U[:, 0]) / total(d[:, 0] ** 2 + d[:, 1] ** 2)
+    r = U - v[g] - omega[g, None] * np.column_stack([-d[:, 1], d[:, 0]])
+    norm2 = total(np.sum(U**2, axis=1))
+    res2 = total(np.sum(r**2, axis=1))
+    residual = np.sqrt(np.divide(res2, norm2, out=np.zeros(n), where=norm2 > 0))
+
+    members = np.split(sound[np.argsort(label, kind="stable")], np.cumsum(np.bincount(label, minlength=n))[:-1])
+    fragments = [
+        Fragment(
+            id=i,
+            cells=members[i],
+            area=float(area[i]),
+            centroid=xc[i],
+            velocity=v[i],
+            angular_velocity=float(omega[i]),
+            residual=float(residual[i]),
+        )
+        for i in range(n)
+    ]
+    return fragments, fragment_id
