@@ -1,0 +1,92 @@
+"""Python API: load a scenario, solve it, get a :class:`~percussion.result.Result`.
+
+>>> import percussion
+>>> scenario = percussion.load("falling-bar", ["mesh.nx=40", "mesh.ny=2"])
+>>> result = percussion.solve(scenario)          # doctest: +SKIP
+>>> result.U_plus, result.beta_plus, result.objective   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from . import scenario as _scenario
+from .discrete import discretize
+from .result import Result
+from .scenario import Scenario
+from .solver import STARTS, Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
+
+__all__ = ["load", "solve", "options_from"]
+
+
+def load(source: str | Path, overrides=()) -> Scenario:
+    """A built-in scenario by name, or a TOML file, with ``KEY=VALUE`` overrides."""
+    return _scenario.load(source, overrides)
+
+
+def options_from(scenario: Scenario) -> ContinuationOptions:
+    s = scenario.solver
+    return ContinuationOptions(
+        q_path=tuple(s.q_path),
+        tolerance=s.tolerance,
+        max_iterations=s.max_iterations,
+        kkt_tolerance=getattr(s, "kkt_tolerance", ContinuationOptions.kkt_tolerance),
+    )
+
+
+def solve(
+    scenario: Scenario,
+    restart: str | Path | Checkpoint | None = None,
+    checkpoint: str | Path | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> Result:
+    """Solve the collision of ``scenario``.
+
+    ``restart``: a checkpoint file (or loaded :class:`Checkpoint`) to continue from;
+    ``checkpoint``: where to write the solver state after every outer iteration;
+    ``progress``: called with each outer iteration's diagnostics.
+    Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
+    """
+    problem = discretize(scenario)
+    if isinstance(restart, (str, Path)):
+        restart = load_checkpoint(restart)
+    scenario_dict = _scenario.to_dict(scenario)
+    starts = tuple(getattr(scenario.solver, "starts", STARTS))
+    best, outputs = solve_problem(
+        problem,
+        options_from(scenario),
+        starts=starts,
+        restart=restart,
+        checkpoint_path=checkpoint,
+        scenario_dict=scenario_dict,
+        progress=progress,
+    )
+    return Result(
+        scenario=scenario,
+        problem=problem,
+        U=best.U,
+        beta=best.beta,
+        q=best.q,
+        stress=best.stress,
+        pressure=best.pressure,
+        contact_reaction=best.contact_reaction,
+        kkt=best.kkt,
+        converged=best.converged,
+        iterations=sum(o.iterations for o in outputs),
+        conic_iterations=sum(o.conic_iterations for o in outputs),
+        wall_time_s=sum(o.wall_time_s for o in outputs),
+        history=[{"start": o.name, **h} for o in outputs for h in o.history],
+        starts=[
+            {
+                "name": o.name,
+                "objective": o.objective,
+                "converged": o.converged,
+                "kkt_residual": o.kkt["total"],
+                "iterations": o.iterations,
+                "wall_time_s": o.wall_time_s,
+            }
+            for o in outputs
+        ],
+        start=best.name,
+    )

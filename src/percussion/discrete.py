@@ -1,0 +1,147 @@
+"""The discrete problem: a scenario on a mesh turned into operators and vectors.
+
+This is stage 3 of the data flow (scenario -> mesh -> **discrete operators** -> solver).
+Nothing here depends on the solver; the solver and the functional read these fields.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import operators as op
+from .mesh import QuadMesh
+from .scenario import Material, Scenario, ScenarioError, contact_nodes, nodes_on_segment
+
+__all__ = ["DiscreteProblem", "discretize"]
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteProblem:
+    """Operators of SPEC §2. Velocities are interleaved nodal vectors of length ``2n``."""
+
+    mesh: QuadMesh
+    material: Material
+    rule: op.GaussRule
+    mass: sp.csr_matrix  # ∫ U·V (no rho)
+    strain_rate: sp.csr_matrix  # (3 n_points, 2n): U -> [Exx, Eyy, √2 Exy]
+    mean_divergence: sp.csr_matrix  # (m, 2n)
+    interpolation: sp.csr_matrix  # (n_points, n): nodal scalar -> Gauss points
+    damage_mass: sp.csr_matrix  # (n, n) ∫ β φ
+    damage_stiffness: sp.csr_matrix  # (n, n) ∫ grad β · grad φ
+    contact_mass: sp.csr_matrix  # (2n, 2n) Σ_obstacles λs ∫_∂Ω1 U·V
+    contact_nodes: np.ndarray  # (n_c,) one row per (node, obstacle) pair
+    contact_normals: np.ndarray  # (n_c, 2) outward normal N of the body (= −obstacle normal)
+    contact_operator: sp.csr_matrix  # (n_c, 2n): U -> U·N at the contact nodes
+    external_load: np.ndarray  # (2n,) ∫_ΓP P·V
+    clamped_dofs: np.ndarray
+    free_dofs: np.ndarray
+    U_before: np.ndarray  # (2n,)
+    beta_before: np.ndarray  # (n,)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.mesh.n_nodes
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Gauss weights ``w_g`` (Jacobian determinants), length ``n_points``."""
+        return self.rule.weights
+
+    @property
+    def area(self) -> float:
+        return float(self.rule.weights.sum())
+
+    def strain_rate_at(self, U: np.ndarray) -> np.ndarray:
+        """``e = E((U + U-)/2)`` at the Gauss points, shape ``(n_points, 3)``."""
+        return (self.strain_rate @ (0.5 * (U + self.U_before))).reshape(-1, 3)
+
+    def velocity_scale(self) -> float:
+        """A velocity scale for nondimensionalization: ``max |U-|``, or the velocity the
+        external percussion alone would give the whole body, or 1."""
+        v = float(np.abs(self.U_before).max(initial=0.0))
+        if v > 0:
+            return v
+        impulse = float(np.linalg.norm(self.external_load.reshape(-1, 2).sum(axis=0)))
+        if impulse > 0:
+            return impulse / (self.material.rho * self.area)
+        return 1.0
+
+
+def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=None) -> DiscreteProblem:
+    """Assemble every operator of ``scenario`` on ``mesh`` (built from the scenario if not
+    given). ``beta_before`` overrides the scenario's uniform damage with a nodal field."""
+    mesh = scenario.build_mesh() if mesh is None else mesh
+    n = mesh.n_nodes
+    rule = op.gauss_rule(mesh)
+    nodes = mesh.nodes
+    facets = mesh.boundary_facets
+
+    def facets_within(node_set: np.ndarray) -> np.ndarray:
+        inside = np.zeros(n, dtype=bool)
+        inside[node_set] = True
+        return facets[inside[facets[:, 0]] & inside[facets[:, 1]]]
+
+    contact_mass = sp.csr_matrix((2 * n, 2 * n))
+    c_nodes, c_normals = [], []
+    for i, obstacle in enumerate(scenario.obstacles):
+        touching = contact_nodes(mesh, obstacle)
+        if touching.size == 0:
+            raise ScenarioError(f"obstacles[{i}] (segment {obstacle.segment}) touches no boundary node of the body")
+        c_nodes.append(touching)
+        c_normals.append(np.broadcast_to(-np.asarray(obstacle.normal, float), (touching.size, 2)))
+        contact_mass = contact_mass + obstacle.lambda_s * op._interleave(
+            op.facet_mass(nodes, facets_within(touching), n)
+        )
+    c_nodes = np.concatenate(c_nodes) if c_nodes else np.zeros(0, dtype=np.int64)
+    c_normals = np.concatenate(c_normals) if c_normals else np.zeros((0, 2))
+    rows = np.repeat(np.arange(c_nodes.size), 2)
+    cols = (2 * c_nodes[:, None] + np.arange(2)[None, :]).ravel()
+    contact_operator = sp.csr_matrix((c_normals.ravel(), (rows, cols)), shape=(c_nodes.size, 2 * n))
+
+    load = np.zeros(2 * n)
+    for i, percussion in enumerate(scenario.percussions):
+        struck = facets_within(nodes_on_segment(mesh, percussion.segment))
+        if len(struck) == 0:
+            raise ScenarioError(f"percussions[{i}] (segment {percussion.segment}) covers no boundary facet")
+        load += op.facet_load(nodes, struck, percussion.impulse, n)
+
+    clamped = np.zeros(2 * n, dtype=bool)
+    for i, clamp in enumerate(scenario.clamped):
+        held = facets_within(nodes_on_segment(mesh, clamp.segment))
+        if len(held) == 0:
+            raise ScenarioError(f"clamped[{i}] (segment {clamp.segment}) covers no boundary facet")
+        clamped[(2 * np.unique(held)[:, None] + np.arange(2)).ravel()] = True
+
+    if c_nodes.size == 0 and not np.any(load):
+        raise ScenarioError("nothing stops or strikes the body: no obstacle touches it and no percussion acts on it")
+
+    if beta_before is None:
+        beta_before = np.full(n, float(scenario.before.damage))
+    beta_before = np.asarray(beta_before, dtype=float)
+    if beta_before.shape != (n,) or np.any(beta_before < 0) or np.any(beta_before > 1):
+        raise ScenarioError("the damage before the collision must be a nodal field with values in [0, 1]")
+
+    U_before = scenario.velocity_before(mesh).ravel()
+    return DiscreteProblem(
+        mesh=mesh,
+        material=scenario.material,
+        rule=rule,
+        mass=op.vector_mass(rule),
+        strain_rate=op.strain_rate(rule),
+        mean_divergence=op.mean_divergence(rule),
+        interpolation=rule.interpolation(),
+        damage_mass=op.scalar_mass(rule),
+        damage_stiffness=op.stiffness(rule),
+        contact_mass=contact_mass.tocsr(),
+        contact_nodes=c_nodes,
+        contact_normals=c_normals,
+        contact_operator=contact_operator,
+        external_load=load,
+        clamped_dofs=np.nonzero(clamped)[0],
+        free_dofs=np.nonzero(~clamped)[0],
+        U_before=U_before,
+        beta_before=beta_before,
+    )

@@ -1,0 +1,125 @@
+"""Checkpoints: the solver's whole state in one ``.npz`` file, written atomically.
+
+A run restarted from a checkpoint with the same parameters continues exactly where it
+stopped and ends bit-for-bit as the uninterrupted run; with changed parameters (another
+``q_path``, another material) it continues from the saved ``(U, β)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SolverState", "Checkpoint", "save_checkpoint", "load_checkpoint", "CheckpointError"]
+
+FORMAT = "percussion-checkpoint-1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read or does not fit the problem."""
+
+
+@dataclass
+class SolverState:
+    """Where the continuation stands. ``stage`` indexes ``q_path``; ``iteration`` counts
+    the outer iterations done in that stage; ``floor`` is the current tangent floor."""
+
+    U: np.ndarray
+    beta: np.ndarray
+    q_path: tuple[float, ...]
+    stage: int = 0
+    iteration: int = 0
+    floor: float = 0.0
+    objective_previous: float = float("inf")
+    stage_done: bool = False
+    history: list = field(default_factory=list)
+    elapsed_s: float = 0.0
+    converged: bool = False
+    kkt: dict | None = None
+    # multipliers of the last velocity step
+    stress: np.ndarray | None = None
+    pressure: np.ndarray | None = None
+    contact_reaction: np.ndarray | None = None
+
+    @property
+    def q(self) -> float:
+        return self.q_path[self.stage]
+
+
+_ARRAYS = ("U", "beta", "stress", "pressure", "contact_reaction")
+
+
+@dataclass
+class Checkpoint:
+    """The start in progress (``start``, ``state``), the starts already finished (their
+    results as plain dicts, arrays included) and the scenario the run was made with."""
+
+    start: str
+    state: SolverState
+    finished: dict = field(default_factory=dict)
+    scenario: dict | None = None
+
+
+def _split(record: dict, prefix: str, arrays: dict) -> dict:
+    meta = {}
+    for key, value in record.items():
+        if key in _ARRAYS:
+            if value is not None:
+                arrays[f"{prefix}{key}"] = np.asarray(value)
+        else:
+            meta[key] = list(value) if isinstance(value, tuple) else value
+    return meta
+
+
+def _join(meta: dict, prefix: str, data) -> dict:
+    record = dict(meta)
+    for key in _ARRAYS:
+        name = f"{prefix}{key}"
+        record[key] = data[name].copy() if name in data else None
+    return record
+
+
+def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> None:
+    """Write ``checkpoint`` to ``path`` atomically (temporary file, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict = {}
+    meta = {
+        "format": FORMAT,
+        "start": checkpoint.start,
+        "state": _split(asdict(checkpoint.state), "state__", arrays),
+        "finished": {name: _split(rec, f"finished__{name}__", arrays) for name, rec in checkpoint.finished.items()},
+        "scenario": checkpoint.scenario,
+    }
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta.get("format") != FORMAT:
+                raise CheckpointError(f"{path} is not a percussion checkpoint")
+            state = _join(meta["state"], "state__", data)
+            finished = {name: _join(rec, f"finished__{name}__", data) for name, rec in meta["finished"].items()}
+    except CheckpointError:
+        raise
+    except FileNotFoundError:
+        raise CheckpointError(f"checkpoint {path} does not exist") from None
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {path} cannot be read: {exc}") from None
+    state["q_path"] = tuple(state["q_path"])
+    return Checkpoint(meta["start"], SolverState(**state), finished, meta.get("scenario"))

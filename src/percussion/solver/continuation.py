@@ -1,0 +1,177 @@
+"""Alternate minimization with continuation in ``q`` (paper section 4, SPEC §3).
+
+For each ``q`` of the path (default 2 → 1.01), starting from the previous stage's
+solution, repeat
+
+1. **velocity step** — tangent of the concave term at ``t̃_g = max(||e_g(U)||, floor)``,
+   then the exact minimizer in ``U`` of the resulting convex problem (:mod:`.velocity`);
+2. **damage step** — the exact minimizer in ``β`` (:mod:`.damage`);
+
+until ``J`` stops decreasing (relative change ≤ ``tolerance``) and the KKT residual is
+small. Both steps decrease ``J`` once the floor is below every strain-rate norm in play
+(the tangent majorizes the concave term), so ``J`` is monotone in practice; the floor
+starts at ``1e-2 V/h̄`` and is divided by 10 each outer iteration down to ``1e-10 V/h̄``,
+which makes the undamaged zones come out rigid. After every outer iteration the state is
+written to a checkpoint.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..discrete import DiscreteProblem
+from ..functional import objective, strain_rate_norm
+from .checkpoint import SolverState
+from .damage import DamageStep
+from .kkt import kkt_residual
+from .velocity import SolverFailure, VelocityStep
+
+__all__ = ["ContinuationOptions", "SolveOutput", "initial_state", "run_continuation", "SolverFailure"]
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    q_path: tuple[float, ...]
+    tolerance: float = 1e-6  # relative change of J between outer iterations (final stage)
+    stage_tolerance: float = 1e-3  # the same for the intermediate stages
+    kkt_tolerance: float = 1e-3  # the final KKT residual asked for
+    max_iterations: int = 60  # outer iterations of the final stage
+    stage_max_iterations: int = 5  # outer iterations of each intermediate stage
+    floor_start: float = 1e-2  # tangent floor, in units of V/h̄
+    floor_min: float = 1e-10
+    floor_factor: float = 0.1
+
+
+@dataclass
+class SolveOutput:
+    """The end of one start: the minimizer found, its multipliers and diagnostics."""
+
+    name: str
+    U: np.ndarray
+    beta: np.ndarray
+    q: float
+    stress: np.ndarray  # (n_points, 3) Σ_g
+    pressure: np.ndarray  # (m,) p >= 0
+    contact_reaction: np.ndarray  # (n_c,) r_N >= 0
+    objective: float
+    kkt: dict
+    converged: bool
+    iterations: int  # outer iterations, all stages
+    conic_iterations: int
+    wall_time_s: float
+    history: list
+
+    ARRAYS = ("U", "beta", "stress", "pressure", "contact_reaction")
+
+
+def initial_state(problem: DiscreteProblem, options: ContinuationOptions) -> SolverState:
+    """Start at ``U = U-`` (so ``e = E(U-)``) and ``β = β-``."""
+    return SolverState(
+        U=problem.U_before.copy(),
+        beta=problem.beta_before.copy(),
+        q_path=tuple(options.q_path),
+        floor=options.floor_start,
+    )
+
+
+Progress = Callable[[dict], None]
+
+
+def run_continuation(
+    problem: DiscreteProblem,
+    options: ContinuationOptions,
+    state: SolverState,
+    name: str = "continuation",
+    on_iteration: Callable[[SolverState], None] | None = None,
+    progress: Progress | None = None,
+) -> SolveOutput:
+    """Run (or resume) the continuation from ``state`` to the end of ``state.q_path``.
+
+    ``on_iteration(state)`` is called after every outer iteration (to write a
+    checkpoint); ``progress(record)`` receives each iteration's diagnostics."""
+    t0 = time.perf_counter() - state.elapsed_s
+    damage = DamageStep(problem)
+    es = problem.velocity_scale() / problem.mesh.h
+    while state.stage < len(state.q_path):
+        final = state.stage == len(state.q_path) - 1
+        if state.stage_done:
+            if final:
+                break
+            state.stage += 1
+            state.iteration, state.stage_done = 0, False
+            state.objective_previous = float("inf")
+            continue
+        q = state.q
+        tol = options.tolerance if final else max(options.tolerance, options.stage_tolerance)
+        limit = options.max_iterations if final else options.stage_max_iterations
+        step = VelocityStep(problem, q)
+        while state.iteration < limit and not state.stage_done:
+            U, beta = state.U, state.beta
+            tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
+            sol = step.solve(beta, tangent)
+            U = sol.U
+            beta = damage.solve(strain_rate_norm(problem, U), q, beta)
+            J = objective(problem, U, beta, q)
+            kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage)
+            _check_finite(state, U, beta, J)
+            change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
+            state.iteration += 1
+            record = {
+                "stage": state.stage,
+                "q": q,
+                "iteration": state.iteration,
+                "objective": J,
+                "relative_change": float(change) if np.isfinite(change) else None,
+                "kkt": kkt["total"],
+                "conic_iterations": sol.iterations,
+                "floor": state.floor,
+                "time_s": time.perf_counter() - t0,
+            }
+            at_floor = state.floor <= options.floor_min * (1 + 1e-9)
+            done = at_floor and change <= tol and (not final or kkt["total"] <= options.kkt_tolerance)
+            state.U, state.beta = U, beta
+            state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
+            state.kkt, state.objective_previous = kkt, J
+            state.floor = max(state.floor * options.floor_factor, options.floor_min)
+            state.converged = bool(done and final)
+            state.stage_done = done or (not final and state.iteration >= limit)
+            state.history.append(record)
+            state.elapsed_s = time.perf_counter() - t0
+            if progress is not None:
+                progress(record)
+            if on_iteration is not None:
+                on_iteration(state)
+        if final:
+            break
+        state.stage_done = True
+    if state.stress is None:
+        raise SolverFailure("the continuation ran no iteration (max_iterations = 0?)")
+    return SolveOutput(
+        name=name,
+        U=state.U,
+        beta=state.beta,
+        q=state.q,
+        stress=state.stress,
+        pressure=state.pressure,
+        contact_reaction=state.contact_reaction,
+        objective=state.objective_previous,
+        kkt=state.kkt,
+        converged=state.converged,
+        iterations=len(state.history),
+        conic_iterations=int(sum(h["conic_iterations"] for h in state.history)),
+        wall_time_s=state.elapsed_s,
+        history=list(state.history),
+    )
+
+
+def _check_finite(state: SolverState, U, beta, J) -> None:
+    for label, value in (("velocity U+", U), ("damage β+", beta), ("objective J", J)):
+        if not np.all(np.isfinite(value)):
+            raise SolverFailure(
+                f"NaN or inf in the {label} at stage {state.stage} (q = {state.q}), "
+                f"outer iteration {state.iteration + 1}; the last checkpoint holds the previous state"
+            )
