@@ -1,0 +1,14 @@
+"""percussion — the instant of a collision: velocity and damage after impact.
+
+Freddi and Frémond's predictive theory of collisions and fractures, discretized with
+Q1–P0 quadrilateral finite elements. Data flow, one module per stage:
+
+scenario -> mesh -> operators/discrete -> functional -> solver -> result -> post -> output -> cli
+"""
+
+from .api import load, solve
+from .result import Result
+from .scenario import Scenario, ScenarioError
+
+__version__ = "0.1.0"
+__all__ = ["load", "solve", "Result", "Scenario", "ScenarioError", "__version__"]

@@ -1,0 +1,129 @@
+"""Command line: ``percussion run | scenarios | show``.
+
+Exit codes: 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
+3 solved but not converged (results written, marked ``converged: false``);
+4 the solver broke down (no result written; the last checkpoint is kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_SOLVER = 0, 2, 3, 4
+
+_RUN_HELP = """\
+Solve one collision and write its results to DIR (default results/<name>/):
+  summary.json      J and its terms, constraint violations, KKT residual, energies,
+                    fragments (area, velocity, angular velocity), timings
+  result.vtu        fields for ParaView: U_plus, beta_plus, U_before, contact_reaction
+                    (point data); div_U_plus, strain_rate_norm, pressure, fragment_id (cells)
+  damage.png        β+ (1 = sound, 0 = broken)
+  velocity.png      |U+| and arrows
+  divergence.png    div U+ (opening fractures show as div U+ > 0)
+  checkpoint.npz    solver state after every outer iteration (for --restart)
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="percussion",
+        description="Velocity and damage of a solid after a collision with rigid obstacles "
+        "(Freddi–Frémond theory, Q1–P0 finite elements).",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser(
+        "run", help="solve a scenario", description=_RUN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    run.add_argument("scenario", nargs="?", default="falling-bar", help="built-in name or TOML file (default: falling-bar)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>/)")
+    run.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override a scenario key, e.g. --set material.rho=3e-6 --set before.velocity=[0,-6250] (repeatable)",
+    )
+    run.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (parameters may differ)")
+    run.add_argument("--quiet", action="store_true", help="print only the final line")
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
+    show.add_argument("name")
+    return p
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def show(rec: dict) -> None:
+        change = rec["relative_change"]
+        change = "      -  " if change is None else f"{change:9.2e}"
+        print(
+            f"  {rec['start']:>12s}  q={rec['q']:<5g} it {rec['iteration']:3d}  "
+            f"J={rec['objective']:.6e}  dJ/J={change}  kkt={rec['kkt']:.1e}  t={rec['time_s']:6.1f}s",
+            flush=True,
+        )
+
+    return show
+
+
+def _run(args) -> int:
+    from . import api
+    from .output.report import write_outputs
+    from .solver import SolverFailure
+
+    scenario = api.load(args.scenario, args.set)
+    out = Path(args.out) if args.out else Path("results") / scenario.name
+    if not args.quiet:
+        print(f"percussion: {scenario.name} -> {out}/", flush=True)
+    t0 = time.perf_counter()
+    try:
+        result = api.solve(
+            scenario, restart=args.restart, checkpoint=out / "checkpoint.npz", progress=_progress(args.quiet)
+        )
+    except SolverFailure as exc:
+        print(f"percussion: solver failure: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
+    written = write_outputs(result, out)
+    s = written["summary"]
+    print(
+        f"percussion: {scenario.name}: J = {s['objective']:.6e}, KKT = {s['kkt_residual']:.1e}, "
+        f"{s['n_fragments']} piece(s), kinetic energy {s['kinetic_energy_before']:.4e} -> "
+        f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'} "
+        f"in {time.perf_counter() - t0:.1f} s; results in {out}/"
+    )
+    if not s["converged"]:
+        print(
+            "percussion: not converged within solver.max_iterations; try a larger "
+            "--set solver.max_iterations=..., or --restart from the checkpoint",
+            file=sys.stderr,
+        )
+        return EXIT_NOT_CONVERGED
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    from .mesh import MeshError
+    from .scenario import ScenarioError, builtin_names, builtin_text
+    from .solver import CheckpointError
+
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "scenarios":
+            for name in builtin_names():
+                print(name)
+            return EXIT_OK
+        if args.command == "show":
+            print(builtin_text(args.name), end="")
+            return EXIT_OK
+        return _run(args)
+    except (ScenarioError, MeshError, CheckpointError) as exc:
+        print(f"percussion: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

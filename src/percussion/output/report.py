@@ -1,0 +1,121 @@
+"""Everything a run writes: ``summary.json``, ``result.vtu`` and the pictures.
+
+``summary.json`` is a contract other tools read; its keys are listed in
+:func:`summary` and in the README.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..post.energy import energy_balance
+from ..post.fragments import cell_mean, find_fragments
+from ..result import Result
+from ..scenario import to_dict
+from .files import atomic_write_text
+from .plots import plot_cells, plot_damage, plot_velocity
+from .vtu import write_vtu
+
+__all__ = ["summary", "write_outputs", "FRAGMENT_THRESHOLD"]
+
+FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
+
+
+def _impact_speed(result: Result) -> float:
+    return float(np.linalg.norm(result.U_before, axis=1).max(initial=0.0))
+
+
+def summary(result: Result) -> dict:
+    """The ``summary.json`` dictionary (plain JSON types only)."""
+    fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+    sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
+    areas = result.mesh.cell_areas
+    violation = result.constraint_violation
+    return {
+        "scenario": result.scenario.name,
+        "mesh": {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h},
+        "parameters": to_dict(result.scenario),
+        "impact_speed": _impact_speed(result),
+        "kinetic_energy_before": result.kinetic_energy_before,
+        "kinetic_energy_after": result.kinetic_energy_after,
+        "objective": result.objective,
+        "objective_terms": result.objective_terms,
+        "constraint_violation": violation,
+        "kkt_residual": result.kkt["total"],
+        "kkt": result.kkt,
+        "converged": bool(result.converged),
+        "iterations": int(result.iterations),
+        "conic_iterations": int(result.conic_iterations),
+        "wall_time_s": float(result.wall_time_s),
+        "q": result.q,
+        "start": result.start,
+        "starts": result.starts,
+        "energy_balance": energy_balance(result),
+        "n_fragments": len(fragments),
+        "fragments": [f.to_dict() for f in fragments],
+        "fragment_threshold": FRAGMENT_THRESHOLD,
+        "damaged_area_fraction": float(areas[~sound].sum() / areas.sum()),
+    }
+
+
+def _finite(obj):
+    """Refuse NaN/inf anywhere in the summary (JSON would write them as invalid tokens)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ValueError("the summary holds NaN or inf; refusing to write it")
+    if isinstance(obj, np.generic):
+        return _finite(obj.item())
+    return obj
+
+
+def write_outputs(result: Result, out_dir: str | Path) -> dict:
+    """Write ``summary.json``, ``result.vtu`` and the PNG pictures to ``out_dir``;
+    return the summary and the written paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = _finite(summary(result))
+    _, fragment_id = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+    pressure = result.pressure
+    contact = np.zeros(result.mesh.n_nodes)
+    np.add.at(contact, result.problem.contact_nodes, result.contact_reaction)
+    write_vtu(
+        out / "result.vtu",
+        result.mesh,
+        point_data={
+            "U_plus": result.U_plus,
+            "beta_plus": result.beta,
+            "U_before": result.U_before,
+            "contact_reaction": contact,
+        },
+        cell_data={
+            "div_U_plus": result.div_U_plus,
+            "strain_rate_norm": result.strain_rate_norm,
+            "pressure": pressure,
+            "fragment_id": fragment_id,
+        },
+    )
+    speed = data["impact_speed"] / 1000.0
+    tag = f"{result.scenario.name}, |U-| = {speed:.4g} m/s, {data['n_fragments']} piece(s)"
+    paths = {
+        "summary": out / "summary.json",
+        "vtu": out / "result.vtu",
+        "damage": plot_damage(out / "damage.png", result.mesh, result.beta, f"Damage after the collision — {tag}"),
+        "velocity": plot_velocity(out / "velocity.png", result.mesh, result.U_plus, f"Velocity after — {tag}"),
+        "divergence": plot_cells(
+            out / "divergence.png",
+            result.mesh,
+            result.div_U_plus,
+            f"div U+ (opening fractures > 0) — {tag}",
+            "div U+ (1/s)",
+            cmap="magma",
+        ),
+    }
+    atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
+    return {"summary": data, "paths": paths}

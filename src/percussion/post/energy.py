@@ -1,0 +1,44 @@
+"""Energy balance of the collision (SPEC §1, second law).
+
+Dotting the discrete momentum balance with ``(U+ + U-)/2`` gives, exactly,
+
+``K- + W_ext = K+ + D_vol + D_contact``
+
+with the kinetic energies ``K∓ = ½∫ρ|U∓|²``, the volume dissipation
+``D_vol = ∫ Σ : E((U+ + U-)/2)`` (the pressure does no work: ``p div = 0``), the contact
+dissipation ``D_contact = ∫∂Ω1 λs |U+ + U-|²/2 + Σ r_N N·(U+ + U-)/2`` and the work of the
+external percussion ``W_ext = ∫ΓP P·(U+ + U-)/2``. Both dissipations are ≥ 0, so with no
+external percussion ``K+ ≤ K-``. The discrepancy measures how well the balance holds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..result import Result
+
+__all__ = ["energy_balance"]
+
+
+def energy_balance(result: Result) -> dict:
+    p = result.problem
+    U, Um = result.U, p.U_before
+    mean = 0.5 * (U + Um)
+    e = p.strain_rate_at(U)
+    volume = float(p.weights @ np.einsum("gi,gi->g", result.stress, e))
+    contact = float(mean @ (p.contact_mass @ (U + Um))) + float(
+        result.contact_reaction @ (p.contact_operator @ mean)
+    )
+    external = float(p.external_load @ mean)
+    before, after = result.kinetic_energy_before, result.kinetic_energy_after
+    gap = before + external - after - volume - contact
+    scale = max(before + abs(external), after, 1e-300)
+    return {
+        "kinetic_energy_before": before,
+        "kinetic_energy_after": after,
+        "dissipated_volume": volume,
+        "dissipated_contact": contact,
+        "external_work": external,
+        "discrepancy": gap,
+        "relative_discrepancy": gap / scale,
+    }
