@@ -15,7 +15,7 @@ from . import scenario as _scenario
 from .discrete import discretize
 from .result import Result
 from .scenario import Scenario
-from .solver import STARTS, Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
+from .solver import Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
 
 __all__ = ["load", "solve", "options_from"]
 
@@ -31,7 +31,7 @@ def options_from(scenario: Scenario) -> ContinuationOptions:
         q_path=tuple(s.q_path),
         tolerance=s.tolerance,
         max_iterations=s.max_iterations,
-        kkt_tolerance=getattr(s, "kkt_tolerance", ContinuationOptions.kkt_tolerance),
+        kkt_tolerance=s.kkt_tolerance,
     )
 
 
@@ -52,7 +52,7 @@ def solve(
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
-    starts = tuple(getattr(scenario.solver, "starts", STARTS))
+    starts = tuple(scenario.solver.starts)
     best, outputs = solve_problem(
         problem,
         options_from(scenario),

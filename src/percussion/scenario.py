@@ -123,11 +123,22 @@ class Before:
     damage: float = 1.0
 
 
+STARTS = ("continuation", "direct")
+
+
 @dataclass(frozen=True)
 class SolverSettings:
+    """``q_path``: the continuation in ``q``; ``tolerance``: relative change of ``J``
+    between outer iterations at which a stage stops; ``kkt_tolerance``: the KKT residual
+    the final stage must reach to be called converged; ``max_iterations``: outer
+    iterations of the final stage; ``starts``: the solver's starting paths
+    (``continuation`` along ``q_path``, ``direct`` at the final ``q``), the lowest ``J`` wins."""
+
     q_path: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
     tolerance: float = 1e-6
+    kkt_tolerance: float = 1e-4
     max_iterations: int = 60
+    starts: tuple[str, ...] = STARTS
 
 
 @dataclass(frozen=True)
@@ -310,6 +321,19 @@ def _floats(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
     return tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
 
 
+def _starts(ctx: _Context, path: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise _wrong_type(ctx, path, value, f"a non-empty array of start names ({', '.join(map(repr, STARTS))})")
+    names = tuple(_string(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+    for i, name in enumerate(names):
+        if name not in STARTS:
+            raise ctx.error(
+                f"{path}[{i}]",
+                f"{path}[{i}] = {_show(name)} is not a known start: starts are {', '.join(map(repr, STARTS))}",
+            )
+    return names
+
+
 # ----------------------------------------------------------------------------- schema
 
 _Rule = tuple[Callable[[Any], bool], str]
@@ -395,7 +419,9 @@ _SECTIONS: dict[str, _Section] = {
         {
             "q_path": _Key(_floats),
             "tolerance": _Key(_float, rule=_POSITIVE),
+            "kkt_tolerance": _Key(_float, rule=_POSITIVE),
             "max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+            "starts": _Key(_starts),
         },
     ),
 }

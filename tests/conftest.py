@@ -1,0 +1,55 @@
+"""Shared scenarios for the solver tests (small meshes: CI on 2 cores)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from percussion.scenario import from_dict
+
+BLOCK = {
+    "name": "block",
+    "geometry": {"kind": "rectangle", "length": 100.0, "height": 50.0},
+    "mesh": {"nx": 6, "ny": 3},
+    "material": {"rho": 1e-3, "mu": 1e4, "lambda": 0.0, "r": 0.5, "q": 1.0, "c": 1000.0, "k": 0.1, "w": 1e12},
+    "obstacles": [{"segment": [[0.0, 0.0], [100.0, 0.0]], "normal": [0.0, 1.0], "lambda_s": 1.0}],
+    "before": {"velocity": [0.0, -1000.0]},
+    "solver": {"q_path": [1.0], "tolerance": 1e-7, "max_iterations": 30},
+}
+
+SMALL_BAR = {
+    "name": "small-bar",
+    "geometry": {"kind": "rectangle", "length": 4000.0, "height": 200.0},
+    "mesh": {"nx": 40, "ny": 4},
+    "material": {"rho": 3e-5, "mu": 500.0, "lambda": 100.0, "r": 0.5, "q": 1.01, "c": 1000.0, "k": 0.1, "w": 2000.0},
+    "obstacles": [
+        {"segment": [[x0, 0.0], [x1, 0.0]], "normal": [0.0, 1.0], "lambda_s": 100.0}
+        for x0, x1 in [(0.0, 160.0), (1920.0, 2080.0), (3840.0, 4000.0)]
+    ],
+    "before": {"velocity": [0.0, -12500.0]},
+    "solver": {"q_path": [2.0, 1.2, 1.01], "tolerance": 1e-6, "max_iterations": 40},
+}
+
+
+def make(base: dict, **changes):
+    """A scenario from ``base`` with ``section={key: value}`` changes."""
+    data = copy.deepcopy(base)
+    for section, values in changes.items():
+        if isinstance(values, dict):
+            data.setdefault(section, {}).update(values)
+        else:
+            data[section] = values
+    return from_dict(data)
+
+
+def check_invariants(result, tol=1e-6):
+    """What every solution satisfies: no energy created, constraints met."""
+    assert result.kinetic_energy_after <= result.kinetic_energy_before * (1 + 1e-9) + 1e-12
+    for name, value in result.constraint_violation.items():
+        assert value <= tol, f"{name} violated by {value}"
+    assert np.all(np.isfinite(result.U)) and np.all(np.isfinite(result.beta))
+
+
+@pytest.fixture
+def small_bar():
+    return make(SMALL_BAR)

@@ -1,0 +1,118 @@
+"""The command line: outputs of a run, exit codes, clear errors."""
+
+import json
+
+import meshio
+import numpy as np
+import pytest
+
+from percussion.cli import main
+from percussion.scenario import load, to_dict
+
+TINY = """
+name = "tiny-bar"
+[geometry]
+kind = "rectangle"
+length = 4000.0
+height = 200.0
+[mesh]
+nx = 20
+ny = 2
+[material]
+rho = 3e-5
+mu = 500.0
+lambda = 100.0
+r = 0.5
+q = 1.01
+c = 1000.0
+k = 0.1
+w = 2000.0
+[[obstacles]]
+segment = [[0.0, 0.0], [200.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+[[obstacles]]
+segment = [[1800.0, 0.0], [2200.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+[[obstacles]]
+segment = [[3800.0, 0.0], [4000.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+[before]
+velocity = [0.0, -1562.5]
+[solver]
+q_path = [2.0, 1.01]
+"""
+
+SUMMARY_KEYS = {
+    "scenario", "mesh", "parameters", "kinetic_energy_before", "kinetic_energy_after", "objective",
+    "objective_terms", "constraint_violation", "kkt_residual", "converged", "iterations", "wall_time_s",
+    "n_fragments", "fragments", "damaged_area_fraction",
+}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    (d / "tiny.toml").write_text(TINY)
+    code = main(["run", str(d / "tiny.toml"), "--out", str(d / "out"), "--quiet"])
+    return d, code
+
+
+def test_run_writes_the_summary_contract(run_dir):
+    d, code = run_dir
+    assert code == 0
+    s = json.loads((d / "out" / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(s)
+    assert s["mesh"] == {"n_elements": 40, "n_nodes": 63, "h": pytest.approx(np.sqrt(200 * 100))}
+    assert set(s["constraint_violation"]) >= {"divergence", "contact", "damage_bounds"}
+    assert s["objective"] == pytest.approx(sum(s["objective_terms"].values()), rel=1e-12)
+    assert s["kinetic_energy_after"] <= s["kinetic_energy_before"]
+    # 1.5625 m/s: the tiny bar rebounds whole (SPEC §5), one piece moving up rigidly
+    assert s["n_fragments"] == 1 and s["damaged_area_fraction"] == 0.0
+    frag = s["fragments"][0]
+    assert frag["area"] == pytest.approx(4000 * 200)
+    m, lambda_s_A = 3e-5 * 4000 * 200, 100.0 * 600.0  # rigid-limit restitution, SPEC §1
+    assert frag["velocity"][1] == pytest.approx(1562.5 * (lambda_s_A - m) / (lambda_s_A + m), rel=1e-3)
+    assert abs(frag["angular_velocity"]) < 1e-6 and frag["fit_residual"] < 1e-3
+    assert s["parameters"]["material"]["rho"] == 3e-5
+
+
+def test_run_writes_fields_and_pictures(run_dir):
+    d, _ = run_dir
+    m = meshio.read(d / "out" / "result.vtu")
+    assert {"U_plus", "beta_plus"} <= set(m.point_data)
+    assert {"div_U_plus", "strain_rate_norm"} <= set(m.cell_data)
+    assert m.point_data["U_plus"].shape == (63, 3)
+    for name in ("damage.png", "velocity.png", "divergence.png", "checkpoint.npz"):
+        assert (d / "out" / name).stat().st_size > 1000
+
+
+def test_bad_scenario_file_exits_2_with_a_message(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace("q = 1.01", "q = 2.5"))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "material.q = 2.5" in err and "[1, 2]" in err
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_bad_override_exits_2(tmp_path, capsys):
+    assert main(["run", "falling-bar", "--set", "material.rhoo=1", "--out", str(tmp_path)]) == 2
+    assert "rho" in capsys.readouterr().err
+
+
+def test_scenarios_and_show(capsys):
+    assert main(["scenarios"]) == 0
+    assert "falling-bar" in capsys.readouterr().out.split()
+    assert main(["show", "falling-bar"]) == 0
+    text = capsys.readouterr().out
+    assert "lambda_s = 100.0" in text
+
+
+def test_show_output_is_a_loadable_scenario(tmp_path, capsys):
+    main(["show", "falling-bar"])
+    path = tmp_path / "copy.toml"
+    path.write_text(capsys.readouterr().out)
+    assert to_dict(load(path)) == to_dict(load("falling-bar"))
