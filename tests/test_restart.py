@@ -26,7 +26,8 @@ def full_run(tmp_path_factory):
 def test_restart_from_mid_continuation_equals_uninterrupted_run(full_run):
     full, _, mid = full_run
     saved = load_checkpoint(mid)
-    assert (saved.start, saved.state.stage, saved.state.iteration) == ("continuation", 1, 1)
+    state = saved.running["continuation"]
+    assert (state.stage, state.iteration) == (1, 1)
     resumed = solve(make(SMALL_BAR), restart=mid)
     assert np.array_equal(resumed.U, full.U)
     assert np.array_equal(resumed.beta, full.beta)

@@ -12,7 +12,11 @@ The start with the lowest ``J`` is the answer; every start's ``J`` is reported.
 
 from __future__ import annotations
 
+import copy
 import json
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, replace
 from typing import Callable
 
@@ -54,54 +58,92 @@ def solve_problem(
     checkpoint_path=None,
     scenario_dict: dict | None = None,
     progress: Callable[[dict], None] | None = None,
+    workers: int | None = None,
 ) -> tuple[SolveOutput, list[SolveOutput]]:
     """Run every start (or resume from ``restart``); return the best and all of them.
 
+    The starts are independent and run in parallel threads (``workers``, default: one
+    per start up to the number of CPUs; the conic solver releases the GIL). Each start
+    is deterministic, so the result does not depend on the scheduling.
+
     A checkpoint written to ``checkpoint_path`` after each outer iteration holds the
-    start in progress and the finished ones. Restarting from it with the same scenario
-    resumes exactly; with a changed scenario, the saved ``(U, β)`` start one new run
-    along the part of the new ``q_path`` below the ``q`` reached (at least its last ``q``).
+    starts in progress and the finished ones. Restarting from it with the same scenario
+    resumes exactly; with a changed scenario, the saved ``(U, β)`` of lowest ``J`` start
+    one new run (``"restart"``) along the part of the new ``q_path`` below the ``q``
+    reached (at least its last ``q``).
     """
     q_path = tuple(options.q_path)
-    names = [s for s in dict.fromkeys(starts) if not (s == "direct" and len(q_path) == 1 and "continuation" in starts)]
+    names = list(dict.fromkeys(starts))
+    if len(q_path) == 1 and "continuation" in names and "direct" in names:
+        names.remove("direct")  # the same path twice
     for s in names:
         _start_path(s, q_path)
     finished: dict[str, SolveOutput] = {}
-    plan: list[tuple[str, SolverState]] = []
+    plan: dict[str, SolverState] = {}
 
     if restart is not None:
-        if restart.state.U.shape != problem.U_before.shape:
-            raise CheckpointError(
-                f"the checkpoint is for {restart.state.U.size // 2} nodes, the mesh has {problem.n_nodes}"
-            )
+        saved = [st.U for st in restart.running.values()] + [r["U"] for r in restart.finished.values()]
+        for U in saved:
+            if U.shape != problem.U_before.shape:
+                raise CheckpointError(f"the checkpoint is for {U.size // 2} nodes, the mesh has {problem.n_nodes}")
         if _normalized(restart.scenario) == _normalized(scenario_dict):
-            for name, rec in restart.finished.items():
-                finished[name] = SolveOutput(**rec)
-            plan.append((restart.start, restart.state))
-            after = names[names.index(restart.start) + 1 :] if restart.start in names else []
-            names = after
+            finished = {name: SolveOutput(**rec) for name, rec in restart.finished.items()}
+            plan = dict(restart.running)
+            order = [n for n in names if n in finished or n in plan] + [n for n in [*finished, *plan] if n not in names]
+            names = order + [n for n in names if n not in order]
         else:
-            reached = restart.state.q
-            path = tuple(q for q in q_path if q < reached - 1e-12) or (q_path[-1],)
-            state = SolverState(
-                U=restart.state.U, beta=restart.state.beta, q_path=path, floor=restart.state.floor
-            )
-            plan.append(("restart", state))
-            names = []
-    plan += [(name, replace(initial_state(problem, options), q_path=_start_path(name, q_path))) for name in names]
+            plan = {"restart": _continue_from(restart, q_path)}
+            names = ["restart"]
+    for name in names:
+        if name not in finished and name not in plan:
+            plan[name] = replace(initial_state(problem, options), q_path=_start_path(name, q_path))
 
-    for name, state in plan:
-        def save(st: SolverState, name=name) -> None:
-            if checkpoint_path is not None:
-                done = {k: asdict(v) for k, v in finished.items()}
-                save_checkpoint(checkpoint_path, Checkpoint(name, st, done, scenario_dict))
+    lock = threading.Lock()
+    published = {name: copy.deepcopy(st) for name, st in plan.items()}
 
-        def report(record: dict, name=name) -> None:
+    def save() -> None:  # called with the lock held
+        if checkpoint_path is not None:
+            done = {k: asdict(v) for k, v in finished.items()}
+            save_checkpoint(checkpoint_path, Checkpoint(dict(published), done, scenario_dict))
+
+    def work(name: str) -> None:
+        def on_iteration(st: SolverState) -> None:
+            with lock:
+                published[name] = copy.deepcopy(st)
+                save()
+
+        def report(record: dict) -> None:
             if progress is not None:
-                progress({"start": name, **record})
+                with lock:
+                    progress({"start": name, **record})
 
-        finished[name] = run_continuation(problem, options, state, name=name, on_iteration=save, progress=report)
-        save(state)
-    outputs = list(finished.values())
+        out = run_continuation(problem, options, plan[name], name=name, on_iteration=on_iteration, progress=report)
+        with lock:
+            finished[name] = out
+            published.pop(name, None)
+            save()
+
+    todo = [n for n in names if n in plan]
+    workers = workers or min(len(todo), os.cpu_count() or 1) or 1
+    if workers == 1 or len(todo) <= 1:
+        for name in todo:
+            work(name)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for future in [pool.submit(work, name) for name in todo]:
+                future.result()
+    outputs = [finished[n] for n in names]
     best = min(outputs, key=lambda o: o.objective)
     return best, outputs
+
+
+def _continue_from(restart: Checkpoint, q_path: tuple[float, ...]) -> SolverState:
+    """The state of lowest ``J`` in ``restart``, set to run the stages of ``q_path``
+    below the ``q`` it had reached."""
+    candidates = [(st.objective_previous, st.q, st.U, st.beta, st.floor) for st in restart.running.values()]
+    candidates += [(r["objective"], r["q"], r["U"], r["beta"], 0.0) for r in restart.finished.values()]
+    if not candidates:
+        raise CheckpointError("the checkpoint holds no solver state")
+    _, reached, U, beta, floor = min(candidates, key=lambda c: c[0])
+    path = tuple(q for q in q_path if q < reached - 1e-12) or (q_path[-1],)
+    return SolverState(U=U, beta=beta, q_path=path, floor=floor or ContinuationOptions.floor_min)

@@ -56,11 +56,11 @@ _ARRAYS = ("U", "beta", "stress", "pressure", "contact_reaction")
 
 @dataclass
 class Checkpoint:
-    """The start in progress (``start``, ``state``), the starts already finished (their
-    results as plain dicts, arrays included) and the scenario the run was made with."""
+    """The starts in progress (``running``: name -> state), the starts already finished
+    (``finished``: name -> result as a plain dict, arrays included) and the scenario the
+    run was made with (``to_dict`` form)."""
 
-    start: str
-    state: SolverState
+    running: dict = field(default_factory=dict)
     finished: dict = field(default_factory=dict)
     scenario: dict | None = None
 
@@ -91,8 +91,9 @@ def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> None:
     arrays: dict = {}
     meta = {
         "format": FORMAT,
-        "start": checkpoint.start,
-        "state": _split(asdict(checkpoint.state), "state__", arrays),
+        "running": {
+            name: _split(asdict(st), f"running__{name}__", arrays) for name, st in checkpoint.running.items()
+        },
         "finished": {name: _split(rec, f"finished__{name}__", arrays) for name, rec in checkpoint.finished.items()},
         "scenario": checkpoint.scenario,
     }
@@ -113,7 +114,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             meta = json.loads(str(data["meta"]))
             if meta.get("format") != FORMAT:
                 raise CheckpointError(f"{path} is not a percussion checkpoint")
-            state = _join(meta["state"], "state__", data)
+            running = {name: _join(st, f"running__{name}__", data) for name, st in meta["running"].items()}
             finished = {name: _join(rec, f"finished__{name}__", data) for name, rec in meta["finished"].items()}
     except CheckpointError:
         raise
@@ -121,5 +122,6 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         raise CheckpointError(f"checkpoint {path} does not exist") from None
     except Exception as exc:
         raise CheckpointError(f"checkpoint {path} cannot be read: {exc}") from None
-    state["q_path"] = tuple(state["q_path"])
-    return Checkpoint(meta["start"], SolverState(**state), finished, meta.get("scenario"))
+    for st in running.values():
+        st["q_path"] = tuple(st["q_path"])
+    return Checkpoint({name: SolverState(**st) for name, st in running.items()}, finished, meta.get("scenario"))
