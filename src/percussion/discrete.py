@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 from . import operators as op
 from .mesh import QuadMesh
-from .scenario import Material, Scenario, ScenarioError, contact_nodes, nodes_on_segment
+from .scenario import Material, Scenario, ScenarioError, contact_nodes, nodes_on_segment, validate_against_mesh
 
 __all__ = ["DiscreteProblem", "discretize"]
 
@@ -74,6 +74,7 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     """Assemble every operator of ``scenario`` on ``mesh`` (built from the scenario if not
     given). ``beta_before`` overrides the scenario's uniform damage with a nodal field."""
     mesh = scenario.build_mesh() if mesh is None else mesh
+    validate_against_mesh(scenario, mesh)
     n = mesh.n_nodes
     rule = op.gauss_rule(mesh)
     nodes = mesh.nodes
@@ -86,10 +87,8 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
 
     contact_mass = sp.csr_matrix((2 * n, 2 * n))
     c_nodes, c_normals = [], []
-    for i, obstacle in enumerate(scenario.obstacles):
+    for obstacle in scenario.obstacles:
         touching = contact_nodes(mesh, obstacle)
-        if touching.size == 0:
-            raise ScenarioError(f"obstacles[{i}] (segment {obstacle.segment}) touches no boundary node of the body")
         c_nodes.append(touching)
         c_normals.append(np.broadcast_to(-np.asarray(obstacle.normal, float), (touching.size, 2)))
         contact_mass = contact_mass + obstacle.lambda_s * op._interleave(
@@ -102,21 +101,14 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     contact_operator = sp.csr_matrix((c_normals.ravel(), (rows, cols)), shape=(c_nodes.size, 2 * n))
 
     load = np.zeros(2 * n)
-    for i, percussion in enumerate(scenario.percussions):
+    for percussion in scenario.percussions:
         struck = facets_within(nodes_on_segment(mesh, percussion.segment))
-        if len(struck) == 0:
-            raise ScenarioError(f"percussions[{i}] (segment {percussion.segment}) covers no boundary facet")
         load += op.facet_load(nodes, struck, percussion.impulse, n)
 
     clamped = np.zeros(2 * n, dtype=bool)
-    for i, clamp in enumerate(scenario.clamped):
+    for clamp in scenario.clamped:
         held = facets_within(nodes_on_segment(mesh, clamp.segment))
-        if len(held) == 0:
-            raise ScenarioError(f"clamped[{i}] (segment {clamp.segment}) covers no boundary facet")
         clamped[(2 * np.unique(held)[:, None] + np.arange(2)).ravel()] = True
-
-    if c_nodes.size == 0 and not np.any(load):
-        raise ScenarioError("nothing stops or strikes the body: no obstacle touches it and no percussion acts on it")
 
     if beta_before is None:
         beta_before = np.full(n, float(scenario.before.damage))

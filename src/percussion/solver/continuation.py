@@ -65,8 +65,6 @@ class SolveOutput:
     wall_time_s: float
     history: list
 
-    ARRAYS = ("U", "beta", "stress", "pressure", "contact_reaction")
-
 
 def initial_state(problem: DiscreteProblem, options: ContinuationOptions) -> SolverState:
     """Start at ``U = U-`` (so ``e = E(U-)``) and ``β = β-``."""

@@ -77,8 +77,6 @@ class VelocityStep:
         D = problem.mean_divergence.tocsc()[:, free]
         C = problem.contact_operator.tocsc()[:, free]
         m, nc = D.shape[0], C.shape[0]
-        It = sp.identity(ng, format="csc")
-        Zg = sp.csc_matrix((ng, ng))
 
         # nonnegative cone: cells' mean divergence, then contact (−U·N ≥ 0)
         A_div = sp.hstack([-h * D, sp.csc_matrix((m, nvar - nf))])
@@ -91,7 +89,6 @@ class VelocityStep:
         soc_rows = np.arange(4 * ng).reshape(ng, 4)
         rows_t = sp.csr_matrix((-np.ones(ng), (soc_rows[:, 0], nf + np.arange(ng))), shape=(4 * ng, nvar))
         e_rows = soc_rows[:, 1:].ravel()
-        Be_full = sp.csr_matrix((4 * ng, nf))
         Be_full = sp.csr_matrix(
             (Be.data, Be.indices, _expand_indptr(Be.indptr, e_rows, 4 * ng)), shape=(4 * ng, nf)
         )
