@@ -5,6 +5,7 @@ import copy
 import numpy as np
 import pytest
 
+from percussion.post.energy import energy_balance
 from percussion.scenario import from_dict
 
 BLOCK = {
@@ -43,8 +44,12 @@ def make(base: dict, **changes):
 
 
 def check_invariants(result, tol=1e-6):
-    """What every solution satisfies: no energy created, constraints met."""
-    assert result.kinetic_energy_after <= result.kinetic_energy_before * (1 + 1e-9) + 1e-12
+    """What every solution satisfies: no energy created (K+ ≤ K- + work of the external
+    percussion, both dissipations ≥ 0), constraints met."""
+    e = energy_balance(result)
+    scale = e["kinetic_energy_before"] + abs(e["external_work"])
+    assert e["kinetic_energy_after"] <= e["kinetic_energy_before"] + e["external_work"] + 1e-9 * scale
+    assert e["dissipated_volume"] >= -1e-9 * scale and e["dissipated_contact"] >= -1e-9 * scale
     for name, value in result.constraint_violation.items():
         assert value <= tol, f"{name} violated by {value}"
     assert np.all(np.isfinite(result.U)) and np.all(np.isfinite(result.beta))

@@ -40,15 +40,19 @@ def solve(
     restart: str | Path | Checkpoint | None = None,
     checkpoint: str | Path | None = None,
     progress: Callable[[dict], None] | None = None,
+    beta_before=None,
+    U_before=None,
 ) -> Result:
     """Solve the collision of ``scenario``.
 
     ``restart``: a checkpoint file (or loaded :class:`Checkpoint`) to continue from;
     ``checkpoint``: where to write the solver state after every outer iteration;
-    ``progress``: called with each outer iteration's diagnostics.
+    ``progress``: called with each outer iteration's diagnostics;
+    ``beta_before`` ``(n,)``, ``U_before`` ``(n, 2)``: nodal fields replacing the
+    scenario's uniform damage and rigid velocity before the collision.
     Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
     """
-    problem = discretize(scenario)
+    problem = discretize(scenario, beta_before=beta_before, U_before=U_before)
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)

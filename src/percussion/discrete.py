@@ -70,9 +70,10 @@ class DiscreteProblem:
         return 1.0
 
 
-def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=None) -> DiscreteProblem:
+def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=None, U_before=None) -> DiscreteProblem:
     """Assemble every operator of ``scenario`` on ``mesh`` (built from the scenario if not
-    given). ``beta_before`` overrides the scenario's uniform damage with a nodal field."""
+    given). ``beta_before`` (nodal, ``(n,)``) and ``U_before`` (nodal, ``(n, 2)``) replace
+    the scenario's uniform damage and rigid velocity before the collision."""
     mesh = scenario.build_mesh() if mesh is None else mesh
     validate_against_mesh(scenario, mesh)
     n = mesh.n_nodes
@@ -113,10 +114,15 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     if beta_before is None:
         beta_before = np.full(n, float(scenario.before.damage))
     beta_before = np.asarray(beta_before, dtype=float)
-    if beta_before.shape != (n,) or np.any(beta_before < 0) or np.any(beta_before > 1):
+    if beta_before.shape != (n,) or not np.all((beta_before >= 0) & (beta_before <= 1)):
         raise ScenarioError("the damage before the collision must be a nodal field with values in [0, 1]")
 
-    U_before = scenario.velocity_before(mesh).ravel()
+    if U_before is None:
+        U_before = scenario.velocity_before(mesh)
+    U_before = np.asarray(U_before, dtype=float)
+    if U_before.shape != (n, 2) or not np.all(np.isfinite(U_before)):
+        raise ScenarioError(f"the velocity before the collision must be a finite nodal field of shape ({n}, 2)")
+    U_before = U_before.ravel()
     return DiscreteProblem(
         mesh=mesh,
         material=scenario.material,
