@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -57,6 +58,7 @@ def solve(
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
     starts = tuple(scenario.solver.starts)
+    t0 = time.perf_counter()
     best, outputs = solve_problem(
         problem,
         options_from(scenario),
@@ -79,7 +81,7 @@ def solve(
         converged=best.converged,
         iterations=sum(o.iterations for o in outputs),
         conic_iterations=sum(o.conic_iterations for o in outputs),
-        wall_time_s=sum(o.wall_time_s for o in outputs),
+        wall_time_s=time.perf_counter() - t0,
         history=[{"start": o.name, **h} for o in outputs for h in o.history],
         starts=[
             {

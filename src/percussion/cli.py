@@ -47,7 +47,10 @@ def _parser() -> argparse.ArgumentParser:
         help="override a scenario key, e.g. --set material.rho=3e-6 --set before.velocity=[0,-6250] (repeatable)",
     )
     run.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (parameters may differ)")
-    run.add_argument("--quiet", action="store_true", help="print only the final line")
+    run.add_argument(
+        "--quiet", action="store_true", help="print only the final line (the default when stdout is not a terminal)"
+    )
+    run.add_argument("--progress", action="store_true", help="print every outer iteration even when not on a terminal")
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
@@ -82,7 +85,10 @@ def _run(args) -> int:
     t0 = time.perf_counter()
     try:
         result = api.solve(
-            scenario, restart=args.restart, checkpoint=out / "checkpoint.npz", progress=_progress(args.quiet)
+            scenario,
+            restart=args.restart,
+            checkpoint=out / "checkpoint.npz",
+            progress=_progress(args.quiet or not (args.progress or sys.stdout.isatty())),
         )
     except SolverFailure as exc:
         print(f"percussion: solver failure: {exc}", file=sys.stderr)
