@@ -129,7 +129,8 @@ def run_continuation(
                 "floor": state.floor,
                 "time_s": time.perf_counter() - t0,
             }
-            at_floor = state.floor <= options.floor_min * (1 + 1e-9)
+            # the floor only matters for the concave term: without it (λ = 0) it is reached
+            at_floor = state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0
             done = at_floor and change <= tol and (not final or kkt["total"] <= options.kkt_tolerance)
             state.U, state.beta = U, beta
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
