@@ -58,17 +58,35 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Geometry:
-    kind: str = "rectangle"  # "rectangle" | "mesh" (later "annulus")
+    """The body: ``kind = "rectangle"`` (``length × height``, lower-left corner ``origin``),
+    ``"annulus"`` (ring of radii ``inner_radius < outer_radius`` about ``center``, meshed
+    with gmsh) or ``"mesh"`` (a quadrilateral mesh ``file``)."""
+
+    kind: str = "rectangle"
     length: float | None = None
     height: float | None = None
     origin: tuple[float, float] = (0.0, 0.0)
     file: str | None = None  # kind = "mesh": path relative to the scenario file
+    center: tuple[float, float] | None = None  # kind = "annulus"
+    inner_radius: float | None = None
+    outer_radius: float | None = None
 
 
 @dataclass(frozen=True)
 class MeshSpec:
+    """Rectangle: ``nx × ny`` cells, or an element size ``size`` (mm) from which
+    ``nx = round(length / size)``, ``ny = round(height / size)`` (halves rounded up, at
+    least 1). Annulus: the element size ``size``."""
+
     nx: int | None = None
     ny: int | None = None
+    size: float | None = None
+
+    def divisions(self, length: float, height: float) -> tuple[int, int]:
+        """``(nx, ny)`` of a ``length × height`` rectangle."""
+        if self.size is None:
+            return self.nx, self.ny
+        return max(1, math.floor(length / self.size + 0.5)), max(1, math.floor(height / self.size + 0.5))
 
 
 @dataclass(frozen=True)
@@ -158,13 +176,18 @@ class Scenario:
     def build_mesh(self) -> QuadMesh:
         g = self.geometry
         if g.kind == "rectangle":
-            return rectangle(g.length, g.height, self.mesh.nx, self.mesh.ny, origin=g.origin)
+            nx, ny = self.mesh.divisions(g.length, g.height)
+            return rectangle(g.length, g.height, nx, ny, origin=g.origin)
+        if g.kind == "annulus":
+            from .meshing import annulus
+
+            return annulus(g.center, g.inner_radius, g.outer_radius, self.mesh.size)
         if g.kind == "mesh":
             path = Path(g.file)
             if not path.is_absolute() and self.base_dir is not None:
                 path = self.base_dir / path
             return read(path)
-        raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle' or 'mesh')")
+        raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle', 'annulus' or 'mesh')")
 
     def velocity_before(self, mesh: QuadMesh) -> np.ndarray:
         """Nodal rigid velocity ``U-(x) = v + ω e_z × (x − x_c)``, shape ``(n, 2)``,
@@ -374,10 +397,20 @@ _SECTIONS: dict[str, _Section] = {
             "height": _Key(_float, rule=_POSITIVE),
             "origin": _Key(_point),
             "file": _Key(_string),
+            "center": _Key(_point),
+            "inner_radius": _Key(_float, rule=_POSITIVE),
+            "outer_radius": _Key(_float, rule=_POSITIVE),
         },
         required=True,
     ),
-    "mesh": _Section(MeshSpec, {"nx": _Key(_int, rule=_AT_LEAST_ONE), "ny": _Key(_int, rule=_AT_LEAST_ONE)}),
+    "mesh": _Section(
+        MeshSpec,
+        {
+            "nx": _Key(_int, rule=_AT_LEAST_ONE),
+            "ny": _Key(_int, rule=_AT_LEAST_ONE),
+            "size": _Key(_float, rule=_POSITIVE),
+        },
+    ),
     "material": _Section(
         Material,
         {
@@ -426,11 +459,24 @@ _SECTIONS: dict[str, _Section] = {
     ),
 }
 _TOP_KEYS = ["name", *_SECTIONS]
-_KINDS = ("rectangle", "mesh")
-# keys that only one geometry kind uses, and requires
-_KIND_KEYS = {
-    "rectangle": ("geometry.length", "geometry.height", "mesh.nx", "mesh.ny"),
+_KINDS = ("rectangle", "mesh", "annulus")
+# the keys each geometry kind requires (a rectangle also needs a mesh form, see _check_mesh_form)
+_REQUIRED = {
+    "rectangle": ("geometry.length", "geometry.height"),
     "mesh": ("geometry.file",),
+    "annulus": ("geometry.center", "geometry.inner_radius", "geometry.outer_radius", "mesh.size"),
+}
+# the kinds that use each kind-specific key (any other kind refuses it)
+_USED_BY = {
+    "geometry.length": ("rectangle",),
+    "geometry.height": ("rectangle",),
+    "geometry.file": ("mesh",),
+    "geometry.center": ("annulus",),
+    "geometry.inner_radius": ("annulus",),
+    "geometry.outer_radius": ("annulus",),
+    "mesh.nx": ("rectangle",),
+    "mesh.ny": ("rectangle",),
+    "mesh.size": ("rectangle", "annulus"),
 }
 
 
@@ -481,23 +527,47 @@ def _check_geometry(ctx: _Context, geometry: Geometry, mesh: MeshSpec) -> None:
     if geometry.kind not in _KINDS:
         close = difflib.get_close_matches(geometry.kind, _KINDS, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
+        kinds = ", ".join(map(_show, _KINDS[:-1])) + f" or {_show(_KINDS[-1])}"
         raise ctx.error(
             "geometry.kind",
-            f"geometry.kind = {_show(geometry.kind)} is not a known kind: kind must be "
-            f"{' or '.join(map(_show, _KINDS))}{hint}",
+            f"geometry.kind = {_show(geometry.kind)} is not a known kind: kind must be {kinds}{hint}",
         )
 
     def value(p: str) -> Any:
         return getattr(geometry if p.startswith("geometry.") else mesh, _leaf(p))
 
-    for p in _KIND_KEYS[geometry.kind]:
+    kind = _show(geometry.kind)
+    for p in _REQUIRED[geometry.kind]:
         if value(p) is None:
-            raise ctx.error(p, f"{p} is missing: it is required when geometry.kind = {_show(geometry.kind)}")
-    for kind, paths in _KIND_KEYS.items():
-        for p in paths:
-            if kind != geometry.kind and value(p) is not None:
-                unused = f"is not used when geometry.kind = {_show(geometry.kind)}; remove it"
-                raise ctx.error(p, f"{p} = {_show(value(p))} {unused}")
+            raise ctx.error(p, f"{p} is missing: it is required when geometry.kind = {kind}")
+    for p, kinds in _USED_BY.items():
+        if geometry.kind not in kinds and value(p) is not None:
+            raise ctx.error(p, f"{p} = {_show(value(p))} is not used when geometry.kind = {kind}; remove it")
+    if geometry.kind == "rectangle":
+        _check_mesh_form(ctx, mesh)
+    if geometry.kind == "annulus" and not geometry.inner_radius < geometry.outer_radius:
+        raise ctx.error(
+            "geometry.inner_radius",
+            f"geometry.inner_radius = {_show(geometry.inner_radius)} is out of range: inner_radius must be "
+            f"< geometry.outer_radius = {_show(geometry.outer_radius)}",
+        )
+
+
+def _check_mesh_form(ctx: _Context, mesh: MeshSpec) -> None:
+    """A rectangle's mesh is given by exactly one of: ``size``, or both ``nx`` and ``ny``."""
+    forms = "give either mesh.size (the element size, mm) or mesh.nx and mesh.ny (cells along x and y)"
+    if mesh.size is not None:
+        for p in ("mesh.nx", "mesh.ny"):
+            if getattr(mesh, _leaf(p)) is not None:
+                raise ctx.error(
+                    "mesh.size",
+                    f"mesh.size = {_show(mesh.size)} and {p} = {_show(getattr(mesh, _leaf(p)))} are both given: "
+                    f"{forms}, not both",
+                )
+        return
+    for p in ("mesh.nx", "mesh.ny"):
+        if getattr(mesh, _leaf(p)) is None:
+            raise ctx.error(p, f'{p} is missing: a geometry.kind = "rectangle" needs a mesh: {forms}')
 
 
 def _default_q_path(q: float) -> tuple[float, ...]:
@@ -571,9 +641,15 @@ def _builtin_dir() -> Traversable:
     return files(__package__) / "scenarios"
 
 
+# the built-ins in the order of the paper's section 4, the default (falling-bar) first
+_PAPER_ORDER = ("falling-bar", "falling-bar-light", "annular-disk", "slab-impact")
+
+
 def builtin_names() -> list[str]:
-    """Names of the built-in scenarios (``scenarios/<name>.toml``), sorted."""
-    return sorted(p.name.removesuffix(".toml") for p in _builtin_dir().iterdir() if p.name.endswith(".toml"))
+    """Names of the built-in scenarios (``scenarios/<name>.toml``): those of the paper in
+    its order (falling bar, light bar, annular disk, slab), then any others sorted."""
+    names = {p.name.removesuffix(".toml") for p in _builtin_dir().iterdir() if p.name.endswith(".toml")}
+    return [n for n in _PAPER_ORDER if n in names] + sorted(names.difference(_PAPER_ORDER))
 
 
 def _unknown_builtin(name: str) -> ScenarioError:
@@ -701,7 +777,8 @@ def load(source: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
     ``overrides`` are ``KEY=VALUE`` strings applied before checking, e.g. ``material.q=1.2``,
     ``obstacles[0].gap=1`` (one obstacle) or ``obstacles.gap=1`` (every obstacle); VALUE is a
-    TOML value (a bare word is accepted for string keys).
+    TOML value (a bare word is accepted for string keys). ``mesh.size=...`` replaces the
+    file's ``mesh.nx, mesh.ny`` and ``mesh.nx=...``/``mesh.ny=...`` the file's ``mesh.size``.
     """
     text, label, base_dir = _read_source(source)
     try:
@@ -711,7 +788,23 @@ def load(source: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     notes: dict[str, str] = {}
     for item in overrides:
         notes.update(_apply_override(data, item, label))
+    _drop_replaced_mesh_form(data, notes)
     return _from_dict(data, _Context(label, notes), base_dir)
+
+
+def _drop_replaced_mesh_form(data: dict, notes: dict[str, str]) -> None:
+    """``--set mesh.size=...`` replaces the file's ``mesh.nx, mesh.ny`` and ``--set mesh.nx=...``
+    (or ``ny``) the file's ``mesh.size``: the two forms of a rectangle's mesh exclude each other."""
+    mesh = data.get("mesh")
+    if not isinstance(mesh, dict):
+        return
+    sized = "mesh.size" in notes
+    counted = "mesh.nx" in notes or "mesh.ny" in notes
+    if sized and not counted:
+        mesh.pop("nx", None)
+        mesh.pop("ny", None)
+    elif counted and not sized:
+        mesh.pop("size", None)
 
 
 # ---------------------------------------------------------------------- to_dict / TOML

@@ -12,15 +12,18 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib import colormaps
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from matplotlib.tri import Triangulation
 from scipy.spatial import cKDTree
 
 from ..mesh import QuadMesh
 from .files import atomic_path
 
-__all__ = ["DAMAGE_LABEL", "plot_cells", "plot_damage", "plot_nodal", "plot_velocity"]
+__all__ = ["DAMAGE_LABEL", "plot_cells", "plot_damage", "plot_fragments", "plot_lines", "plot_nodal", "plot_velocity"]
 
 DPI = 150
 DAMAGE_LABEL = "β+ (1 = sound, 0 = broken)"
@@ -171,4 +174,93 @@ def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str) -
     if top > 0:
         ax.quiver(x[:, 0], x[:, 1], u[:, 0], u[:, 1], angles="xy", scale_units="xy", scale=top / (0.9 * s),
                   pivot="mid", units="dots", width=2.0, color="white", edgecolor="black", linewidth=0.4)
+    return _save(fig, path)
+
+
+_BROKEN = (0.78, 0.78, 0.78, 1.0)  # colour of the broken cells in plot_fragments
+_LEGEND_PIECES = 12  # pieces listed one by one in the legend of plot_fragments
+
+
+def _piece_colour(i: int):
+    return colormaps["tab20"](i % 20)
+
+
+def plot_fragments(
+    path: str | Path,
+    mesh: QuadMesh,
+    fragment_id: np.ndarray,
+    fragments: list[dict],
+    title: str,
+) -> Path:
+    """Cells coloured by fragment (broken cells grey), each fragment's mean velocity as an
+    arrow in its colour from its centroid (a dot; the fastest arrow ``0.4 ×`` the body's
+    smaller side long) and its id;
+    the legend lists the largest pieces: velocity (m/s), angular velocity and motion.
+
+    ``fragments``: the summary's fragment dicts (``id``, ``centroid``, ``velocity``,
+    ``angular_velocity``, optionally ``motion`` and ``rotates``), ids ``0..n-1``.
+    """
+    fragment_id = np.asarray(fragment_id)
+    if fragment_id.shape != (mesh.n_cells,):
+        raise ValueError(f"fragment_id must have shape ({mesh.n_cells},), got {fragment_id.shape}")
+    fig, ax, wide = _figure(mesh, title)
+    colours = np.array([_BROKEN if i < 0 else _piece_colour(int(i)) for i in fragment_id])
+    ax.add_collection(PolyCollection(mesh.nodes[mesh.cells], facecolors=colours, edgecolors="face", linewidths=0.2))
+    lx, ly = _extent(mesh)
+    if fragments:
+        xc = np.array([f["centroid"] for f in fragments], dtype=float)
+        v = np.array([f["velocity"] for f in fragments], dtype=float)
+        top = np.linalg.norm(v, axis=1).max(initial=0.0)
+        if top > 0:  # each piece's arrow in its own colour, outlined, from its centroid
+            ax.quiver(xc[:, 0], xc[:, 1], v[:, 0], v[:, 1], angles="xy", scale_units="xy",
+                      scale=top / (0.4 * min(lx, ly)), units="dots", width=3.0, zorder=3,
+                      color=[_piece_colour(int(f["id"])) for f in fragments], edgecolor="black", linewidth=0.8)
+            ax.plot(xc[:, 0], xc[:, 1], "k.", markersize=3, zorder=4)
+        if len(fragments) <= 40:
+            for f, x in zip(fragments, xc):
+                ax.annotate(str(f["id"]), x, textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=4)
+    handles = []
+    for f in fragments[:_LEGEND_PIECES]:
+        vx, vy = (c / 1000.0 for c in f["velocity"])
+        motion = f.get("motion")
+        what = "" if motion is None else f", {motion}" + (", rotates" if f.get("rotates") else "")
+        label = f"{f['id']}: v = ({vx:.3g}, {vy:.3g}) m/s, ω = {f['angular_velocity']:.3g} rad/s{what}"
+        handles.append(Patch(facecolor=_piece_colour(int(f["id"])), label=label))
+    if len(fragments) > _LEGEND_PIECES:
+        handles.append(Line2D([], [], linestyle="none", label=f"… and {len(fragments) - _LEGEND_PIECES} smaller pieces"))
+    handles.append(Patch(facecolor=_BROKEN, label="broken (mean β+ ≤ 0.5)"))
+    if wide:
+        ncol = 2 if len(handles) > 3 else 1
+        rows = -(-len(handles) // ncol)
+        w, _ = fig.get_size_inches()  # no colour bar: the plot, the title and labels, the legend
+        fig.set_size_inches(w, float(np.clip(11.0 / (lx / ly), 0.4, 4.4)) + 1.0 + 0.2 * rows)
+        fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+    else:
+        w, h = fig.get_size_inches()
+        fig.set_size_inches(w + 3.8, h)
+        fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
+    return _save(fig, path)
+
+
+def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, title: str) -> Path:
+    """``U+_x`` (top) and ``U+_y`` (bottom) in m/s along horizontal lines ``y = heights``
+    against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body."""
+    values = np.asarray(values, dtype=float)
+    heights = np.atleast_1d(heights)
+    if values.ndim != 3 or values.shape[0] != heights.size or values.shape[1:] != (np.size(x), 2):
+        raise ValueError(f"values must have shape ({heights.size}, {np.size(x)}, 2), got {values.shape}")
+    fig = Figure(figsize=(12.0, 6.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 1, sharex=True)
+    fig.suptitle(title)
+    for j, (ax, name) in enumerate(zip(axes, ("U+_x", "U+_y"))):
+        for i, y in enumerate(heights):
+            ax.plot(x, values[i, :, j] / 1000.0, label=f"y = {float(y):g} mm", linewidth=1.2)
+        ax.axhline(0.0, color="0.6", linewidth=0.6)
+        ax.set_ylabel(f"{name} (m/s)")
+        ax.grid(True, linewidth=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("horizontal velocity along horizontal lines (jumps at fractures, linear on rigid pieces)",
+                      fontsize=9)
+    axes[1].set_xlabel("x (mm)")
     return _save(fig, path)

@@ -1,7 +1,9 @@
-"""Everything a run writes: ``summary.json``, ``result.vtu`` and the pictures.
+"""Everything a run writes: ``summary.json``, ``result.vtu``, ``lines.csv`` and the pictures.
 
 ``summary.json`` is a contract other tools read; its keys are listed in
-:func:`summary` and in the README.
+:func:`summary` and in the README. Every picture's title names the scenario, the impact
+speed ``|U-|`` (and the applied impulse when there is one), the regime and the number
+of pieces.
 """
 
 from __future__ import annotations
@@ -14,19 +16,42 @@ import numpy as np
 
 from ..post.energy import energy_balance
 from ..post.fragments import cell_mean, find_fragments
+from ..post.lines import default_heights, lines_csv_text, sample_lines
+from ..post.regime import classify, fragment_motions
 from ..result import Result
 from ..scenario import to_dict
 from .files import atomic_write_text
-from .plots import plot_cells, plot_damage, plot_velocity
+from .plots import plot_cells, plot_damage, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
-__all__ = ["summary", "write_outputs", "FRAGMENT_THRESHOLD"]
+__all__ = ["summary", "write_outputs", "regime", "fragment_dicts", "title_tag", "FRAGMENT_THRESHOLD"]
 
 FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
 
 
 def _impact_speed(result: Result) -> float:
     return float(np.linalg.norm(result.U_before, axis=1).max(initial=0.0))
+
+
+def _impulse(result: Result) -> float:
+    """``|∫_ΓP P|``: the total applied impulse per unit depth (N s / mm)."""
+    return float(np.linalg.norm(result.problem.external_load.reshape(-1, 2).sum(axis=0)))
+
+
+def regime(result: Result) -> dict:
+    """:func:`percussion.post.regime.classify` of ``β+``, with ``div U+`` and the velocity scale."""
+    return classify(
+        result.mesh,
+        result.beta,
+        div_U_plus=result.div_U_plus,
+        velocity_scale=result.problem.velocity_scale(),
+        threshold=FRAGMENT_THRESHOLD,
+    )
+
+
+def fragment_dicts(result: Result, fragments) -> list[dict]:
+    """Each fragment's summary: :meth:`Fragment.to_dict` and its motion (:func:`fragment_motions`)."""
+    return [{**f.to_dict(), **m} for f, m in zip(fragments, fragment_motions(result, fragments))]
 
 
 def summary(result: Result) -> dict:
@@ -40,6 +65,7 @@ def summary(result: Result) -> dict:
         "mesh": {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h},
         "parameters": to_dict(result.scenario),
         "impact_speed": _impact_speed(result),
+        "impulse": _impulse(result),
         "kinetic_energy_before": result.kinetic_energy_before,
         "kinetic_energy_after": result.kinetic_energy_after,
         "objective": result.objective,
@@ -56,9 +82,10 @@ def summary(result: Result) -> dict:
         "starts": result.starts,
         "energy_balance": energy_balance(result),
         "n_fragments": len(fragments),
-        "fragments": [f.to_dict() for f in fragments],
+        "fragments": fragment_dicts(result, fragments),
         "fragment_threshold": FRAGMENT_THRESHOLD,
         "damaged_area_fraction": float(areas[~sound].sum() / areas.sum()),
+        "regime": regime(result),
     }
 
 
@@ -75,9 +102,19 @@ def _finite(obj):
     return obj
 
 
+def title_tag(name: str, data: dict) -> str:
+    """``name, |U-| = 12.5 m/s, fractured, 7 piece(s)`` (with the impulse when there is one)."""
+    speed = f"|U-| = {data['impact_speed'] / 1000.0:.4g} m/s"
+    if data.get("impulse"):
+        speed += f", impulse {data['impulse']:.4g} N s/mm"
+    return f"{name}, {speed}, {data['regime']['regime']}, {data['n_fragments']} piece(s)"
+
+
 def write_outputs(result: Result, out_dir: str | Path) -> dict:
-    """Write ``summary.json``, ``result.vtu`` and the PNG pictures to ``out_dir``;
-    return the summary and the written paths."""
+    """Write ``summary.json``, ``result.vtu``, ``lines.csv`` (``U+`` along the horizontal
+    lines at 1/4 and 3/4 of the body's height) and the PNG pictures (``damage``,
+    ``velocity``, ``divergence``, ``fragments``, ``lines``) to ``out_dir``; return the
+    summary and the written paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = _finite(summary(result))
@@ -101,8 +138,10 @@ def write_outputs(result: Result, out_dir: str | Path) -> dict:
             "fragment_id": fragment_id,
         },
     )
-    speed = data["impact_speed"] / 1000.0
-    tag = f"{result.scenario.name}, |U-| = {speed:.4g} m/s, {data['n_fragments']} piece(s)"
+    tag = title_tag(result.scenario.name, data)
+    heights = default_heights(result.mesh)
+    x, along = sample_lines(result.mesh, result.U_plus, heights)
+    atomic_write_text(out / "lines.csv", lines_csv_text(x, along, heights))
     paths = {
         "summary": out / "summary.json",
         "vtu": out / "result.vtu",
@@ -116,6 +155,11 @@ def write_outputs(result: Result, out_dir: str | Path) -> dict:
             "div U+ (1/s)",
             cmap="magma",
         ),
+        "fragments": plot_fragments(
+            out / "fragments.png", result.mesh, fragment_id, data["fragments"], f"Pieces and their velocities — {tag}"
+        ),
+        "lines_csv": out / "lines.csv",
+        "lines": plot_lines(out / "lines.png", x, along, heights, f"Velocity along horizontal lines — {tag}"),
     }
     atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
     return {"summary": data, "paths": paths}
