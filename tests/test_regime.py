@@ -209,3 +209,5 @@ def test_run_outputs_have_regime_motions_lines_and_fragment_ids(tmp_path):
     np.testing.assert_array_equal(cells["fragment_id"], fid)
     assert cells["fragment_id"].max() == data["n_fragments"] - 1
     assert written["paths"]["fragments"].name == "fragments.png"
+    write_outputs(r, tmp_path / "other", line_heights=[20.0])
+    assert (tmp_path / "other" / "lines.csv").read_text().splitlines()[0] == "x,U+_x (y=20),U+_y (y=20)"

@@ -110,11 +110,11 @@ def title_tag(name: str, data: dict) -> str:
     return f"{name}, {speed}, {data['regime']['regime']}, {data['n_fragments']} piece(s)"
 
 
-def write_outputs(result: Result, out_dir: str | Path) -> dict:
+def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dict:
     """Write ``summary.json``, ``result.vtu``, ``lines.csv`` (``U+`` along the horizontal
-    lines at 1/4 and 3/4 of the body's height) and the PNG pictures (``damage``,
-    ``velocity``, ``divergence``, ``fragments``, ``lines``) to ``out_dir``; return the
-    summary and the written paths."""
+    lines ``y = line_heights``, default 1/4 and 3/4 of the height of the body's bounding
+    box) and the PNG pictures (``damage``, ``velocity``, ``divergence``, ``fragments``,
+    ``lines``) to ``out_dir``; return the summary and the written paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = _finite(summary(result))
@@ -139,7 +139,7 @@ def write_outputs(result: Result, out_dir: str | Path) -> dict:
         },
     )
     tag = title_tag(result.scenario.name, data)
-    heights = default_heights(result.mesh)
+    heights = default_heights(result.mesh) if line_heights is None else tuple(float(y) for y in line_heights)
     x, along = sample_lines(result.mesh, result.U_plus, heights)
     atomic_write_text(out / "lines.csv", lines_csv_text(x, along, heights))
     paths = {
