@@ -444,8 +444,8 @@ MALFORMED = [
     case(
         "unknown kind",
         'kind = "rectangle"',
-        'kind = "annulus"',
-        'geometry.kind = "annulus" is not a known kind: kind must be "rectangle" or "mesh"',
+        'kind = "anulus"',
+        'geometry.kind = "anulus" is not a known kind: kind must be "rectangle", "mesh" or "annulus"; did you mean \'annulus\'?',
     ),
     case(
         "mesh kind without file",

@@ -23,6 +23,8 @@ Solve one collision and write its results to DIR (default results/<name>/):
   damage.png        β+ (1 = sound, 0 = broken)
   velocity.png      |U+| and arrows
   divergence.png    div U+ (opening fractures show as div U+ > 0)
+  fragments.png     cells coloured by piece, each piece's velocity as an arrow
+  lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
   checkpoint.npz    solver state after every outer iteration (for --restart)
 """
 
