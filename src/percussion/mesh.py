@@ -2,12 +2,21 @@
 
 A :class:`QuadMesh` is a set of nodes and counter-clockwise quadrilateral cells. It is
 checked on construction: every cell must have a positive Jacobian determinant at its
-four corners (convex, positively oriented, not degenerate), or a :class:`MeshError`
-names the offending cells.
+four corners (convex, positively oriented, not degenerate), and no two nodes used by the
+cells may coincide (closer than 1e-9 × the mesh diameter: the cells on either side would
+not share their edge and the body would be cut there without anyone saying so), or a
+:class:`MeshError` names the offending cells or nodes.
+
+Nodes that no cell uses are allowed (:func:`read` drops them). A mesh may be made of
+several pieces that share no edge; :attr:`QuadMesh.n_pieces` counts them, so that a
+caller can report it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -18,7 +27,12 @@ __all__ = ["MeshError", "QuadMesh", "rectangle", "from_arrays", "read"]
 
 
 class MeshError(ValueError):
-    """A mesh that cannot be used: inverted, degenerate or not quadrilateral."""
+    """A mesh that cannot be used: inverted, degenerate, with duplicate nodes, or not
+    quadrilateral."""
+
+
+DUPLICATE_TOL = 1e-9  # two nodes closer than this × the mesh diameter are the same node
+PLANE_TOL = 1e-6  # z coordinates of a mesh file may vary by this × its diameter
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +97,24 @@ class QuadMesh:
         second = order[1:][same] // 4
         return np.stack([first, second], axis=1)
 
+    @cached_property
+    def cell_pieces(self) -> np.ndarray:
+        """Piece number ``(n_cells,)`` of each cell, ``0 .. n_pieces - 1``: the connected
+        components of the cells through shared edges (numbered by their first cell)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        pairs = self.cell_neighbours
+        n = self.n_cells
+        graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, labels = connected_components(graph, directed=False)
+        return labels.astype(np.int64)
+
+    @cached_property
+    def n_pieces(self) -> int:
+        """Number of pieces of the mesh that share no edge (1 for a connected mesh)."""
+        return int(self.cell_pieces.max()) + 1
+
     @property
     def h(self) -> float:
         """Mean element size ``h̄ = sqrt(mean cell area)``."""
@@ -121,6 +153,37 @@ def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
             f"{bad.size} cell(s) have a non-positive Jacobian; cell {bad[0]} is {kind}: "
             f"nodes {cells[bad[0]].tolist()} at {np.round(p[bad[0]], 6).tolist()}"
         )
+    _check_duplicates(nodes, cells)
+
+
+def _check_duplicates(nodes: np.ndarray, cells: np.ndarray) -> None:
+    """No two nodes used by the cells closer than ``DUPLICATE_TOL`` × the mesh diameter."""
+    from scipy.spatial import cKDTree
+
+    used = np.unique(cells)
+    x = nodes[used]
+    diameter = float(np.hypot(*(x.max(axis=0) - x.min(axis=0))))
+    tol = DUPLICATE_TOL * diameter
+    pairs = cKDTree(x).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return
+    pairs = np.sort(used[pairs], axis=1)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    i, j = (int(k) for k in pairs[0])
+    distance = float(np.hypot(*(nodes[i] - nodes[j])))
+    more = f" ({len(pairs)} such pairs in all)" if len(pairs) > 1 else ""
+    raise MeshError(
+        f"duplicate nodes: nodes {i} at {nodes[i].tolist()} and {j} at {nodes[j].tolist()} are "
+        f"{distance:.3g} apart, less than {DUPLICATE_TOL:g} × the mesh diameter ({tol:.3g}){more}; "
+        f"merge them (the cells on either side would not share their edge: the body would be cut there)"
+    )
+
+
+def _other_surface_cell(kind: str) -> bool:
+    """A meshio 2-D cell type other than the 4-node quadrilateral (triangles, 8- to
+    121-node quadrilaterals, polygons, VTK Lagrange cells)."""
+    k = kind.lower()
+    return k != "quad" and k.startswith(("triangle", "quad", "polygon", "vtk_lagrange_triangle", "vtk_lagrange_quad"))
 
 
 def from_arrays(nodes, cells) -> QuadMesh:
@@ -151,23 +214,53 @@ def rectangle(length: float, height: float, nx: int, ny: int, origin=(0.0, 0.0))
 def read(path: str | Path) -> QuadMesh:
     """Read the quadrilateral cells of any mesh file meshio reads (.msh, .vtu, .xdmf, ...).
 
-    Only nodes used by a quadrilateral are kept; clockwise cells are reoriented.
+    Only nodes used by a quadrilateral are kept; clockwise cells are reoriented. Lines
+    and vertices (boundary tags) are ignored; other surface cells (triangles, 8- or 9-node
+    quadrilaterals, polygons) and points off the plane ``z = constant`` are refused.
     """
     import meshio
 
     path = Path(path)
+    if not path.is_file():
+        why = "it is a directory" if path.is_dir() else "it does not exist"
+        raise MeshError(f"cannot read mesh file {path}: {why}")
+    said = io.StringIO()
     try:
-        m = meshio.read(path)
-    except Exception as exc:  # meshio raises many kinds
-        raise MeshError(f"cannot read mesh file {path}: {exc}") from exc
+        # on a file it cannot parse meshio prints why and calls sys.exit(1): catch both,
+        # so that the reason ends up in the MeshError instead of ending the program
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            m = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many kinds
+        detail = " ".join(said.getvalue().split()).removeprefix("Error: ")
+        if not isinstance(exc, SystemExit):
+            detail = f"{exc}" + (f" ({detail})" if detail else "")
+        raise MeshError(f"cannot read mesh file {path}: {detail or 'meshio gave up on it'}") from None
+    if said.getvalue():  # what meshio said about a file it did read: pass it on
+        sys.stderr.write(said.getvalue())
     quads = [b.data for b in m.cells if b.type == "quad"]
     if not quads:
         kinds = sorted({b.type for b in m.cells})
         raise MeshError(f"mesh file {path} has no quadrilateral cells (it has {kinds})")
+    others = sorted({b.type for b in m.cells if _other_surface_cell(b.type)})
+    if others:
+        counts = ", ".join(f"{sum(len(b.data) for b in m.cells if b.type == k)} {k}" for k in others)
+        raise MeshError(
+            f"mesh file {path} mixes quadrilaterals with other surface cells ({counts}): only 4-node "
+            f"quadrilaterals are supported, and dropping the others would leave holes in the body"
+        )
     cells = np.concatenate(quads).astype(np.int64)
     used, cells = np.unique(cells, return_inverse=True)
     cells = cells.reshape(-1, 4)
-    nodes = np.asarray(m.points, dtype=float)[used, :2]
+    points = np.asarray(m.points, dtype=float)[used]
+    nodes = points[:, :2]
+    if points.shape[1] > 2:
+        extent = float(np.hypot(*(nodes.max(axis=0) - nodes.min(axis=0))))
+        z = points[:, 2:]
+        if np.ptp(z, axis=0).max() > PLANE_TOL * max(extent, np.finfo(float).tiny):
+            raise MeshError(
+                f"mesh file {path} is not plane: its z coordinates range over [{z.min():.6g}, {z.max():.6g}]; "
+                f"the body must lie in a plane z = constant"
+            )
     p = nodes[cells]
     signed = 0.5 * np.sum(
         p[..., 0] * np.roll(p[..., 1], -1, axis=1) - np.roll(p[..., 0], -1, axis=1) * p[..., 1], axis=1
