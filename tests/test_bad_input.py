@@ -104,8 +104,8 @@ def bar_mesh():
 
 
 def folded_mesh_file(folder: Path) -> None:
-    """Node 23 (top of the first column line, x = 200) dragged to x = 500: cell 1 folds
-    over its neighbour (self-intersecting, part of it inverted)."""
+    """Node 22 (x = 200, mid-height) dragged to x = 500: cell 1 folds over its
+    neighbour (self-intersecting, part of it inverted), and cell 2 turns non-convex."""
     m = bar_mesh()
     nodes = m.nodes.copy()
     nodes[22] = [500.0, 100.0]
@@ -290,7 +290,7 @@ CASES = [
     ),
     case(
         "mesh file with an inverted element",
-        "cell(s) have a non-positive Jacobian; cell 1 is",
+        "body.vtu: 2 cell(s) have a non-positive Jacobian; cell 1 is degenerate or non-convex",
         "nodes [1, 2, 23, 22]",
         replace=[MESH_KIND],
         files=folded_mesh_file,
@@ -309,7 +309,7 @@ CASES = [
     ),
     case(
         "mesh file with duplicate nodes",
-        "duplicate nodes: nodes 10 at [2000.0, 0.0] and 63 at [2000.0, 0.0] are 0 apart",
+        "body.vtu: duplicate nodes: nodes 10 at [2000.0, 0.0] and 63 at [2000.0, 0.0] are 0 apart",
         "(3 such pairs in all); merge them",
         replace=[MESH_KIND],
         files=duplicate_node_mesh_file,
@@ -486,6 +486,30 @@ def test_unused_nodes_are_allowed_and_do_not_count_as_duplicates(tmp_path):
     write_quads(path, stray, m.cells)
     r = read(path)
     assert r.n_nodes == m.n_nodes and np.array_equal(r.nodes, m.nodes)
+
+
+def test_read_names_the_file_and_its_own_node_numbers(tmp_path):
+    """An unused node 0 in the file shifts the numbering of the mesh that is built; the
+    message still names the nodes and cells as the file numbers them."""
+    nodes, cells, on_cut = split_bar()
+    path = tmp_path / "split.vtu"
+    write_quads(path, np.vstack([[[50.0, 50.0]], nodes]), cells + 1)
+    with pytest.raises(MeshError) as err:
+        read(path)
+    assert str(err.value).startswith(f"mesh file {path}: duplicate nodes: nodes {on_cut[0] + 1} at [2.0, 0.0] and 11 at")
+    m = rectangle(2.0, 1.0, 2, 1)
+    bowtie = m.cells.copy()
+    bowtie[1] = bowtie[1][[0, 1, 3, 2]]
+    write_quads(path, np.vstack([[[50.0, 50.0]], m.nodes]), bowtie + 1)
+    with pytest.raises(MeshError, match=rf"^mesh file .*split\.vtu: .*cell 1 is .*: nodes \[2, 3, 5, 6\]"):
+        read(path)
+
+
+def test_unused_nodes_are_listed():
+    m = rectangle(2.0, 1.0, 2, 1)
+    assert m.unused_nodes.size == 0
+    stray = from_arrays(np.vstack([[[9.0, 9.0]], m.nodes, [[8.0, 8.0]]]), m.cells + 1)
+    assert stray.unused_nodes.tolist() == [0, 7]
 
 
 def test_pieces_of_a_mesh():

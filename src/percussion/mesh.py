@@ -98,6 +98,14 @@ class QuadMesh:
         return np.stack([first, second], axis=1)
 
     @cached_property
+    def unused_nodes(self) -> np.ndarray:
+        """Nodes (sorted indices) that no cell uses: allowed in a mesh, but they carry no
+        mass or stiffness, so a solver must leave them out (:func:`read` drops them)."""
+        used = np.zeros(self.n_nodes, dtype=bool)
+        used[self.cells] = True
+        return np.nonzero(~used)[0]
+
+    @cached_property
     def cell_pieces(self) -> np.ndarray:
         """Piece number ``(n_cells,)`` of each cell, ``0 .. n_pieces - 1``: the connected
         components of the cells through shared edges (numbered by their first cell)."""
@@ -266,4 +274,13 @@ def read(path: str | Path) -> QuadMesh:
         p[..., 0] * np.roll(p[..., 1], -1, axis=1) - np.roll(p[..., 0], -1, axis=1) * p[..., 1], axis=1
     )
     cells[signed < 0] = cells[signed < 0][:, ::-1]
-    return QuadMesh(nodes, cells)
+    try:
+        return QuadMesh(nodes, cells)
+    except MeshError:
+        pass
+    # say it again in the file's own node numbering (the unused nodes are not yet dropped)
+    try:
+        _check(np.asarray(m.points, dtype=float)[:, :2], used[cells])
+    except MeshError as exc:
+        raise MeshError(f"mesh file {path}: {exc}") from None
+    raise AssertionError("a mesh refused after renumbering passed before it")  # pragma: no cover
