@@ -145,8 +145,8 @@ def test_nan_exits_4_writes_nothing_and_keeps_the_last_good_checkpoint(tmp_path,
     code = main(["run", str(path), "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert code == 4
-    assert "percussion: solver failure: NaN or inf in the velocity U+" in err
-    assert "stage 0 (q = 2.0), outer iteration 3" in err and "checkpoint" in err
+    assert "percussion: solver failure: start 'continuation', stage 0 (q = 2.0), outer iteration 3: " in err
+    assert "NaN or inf in the velocity U+" in err and "checkpoint" in err
     assert "Traceback" not in err
     assert not (out / "summary.json").exists() and not (out / "result.vtu").exists()
     assert {p.name for p in out.iterdir()} == {"checkpoint.npz"}
@@ -168,16 +168,20 @@ def test_nan_exits_4_writes_nothing_and_keeps_the_last_good_checkpoint(tmp_path,
     assert read_summary(resumed)["objective"] == solve(load(path)).objective
 
 
-def test_nan_with_two_starts_in_parallel_exits_4(tmp_path, capsys, monkeypatch):
+def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkeypatch):
+    """Two starts in parallel, one hits a NaN: the other one's answer is written, the
+    failure is reported on stderr and in summary.json, and no output holds a NaN."""
     out = tmp_path / "out"
     NaNOnCall(monkeypatch, bad=3)
-    assert main(["run", str(write_toml(tmp_path, FRACTURE)), "--out", str(out), "--quiet"]) == 4
+    assert main(["run", str(write_toml(tmp_path, FRACTURE)), "--out", str(out), "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "NaN or inf in the velocity U+ at stage 0 (q = " in err
-    assert {p.name for p in out.iterdir()} == {"checkpoint.npz"}
-    saved = load_checkpoint(out / "checkpoint.npz")
-    for state in saved.running.values():
-        assert np.all(np.isfinite(state.U)) and np.all(np.isfinite(state.beta))
+    assert "percussion: warning: start '" in err and "NaN or inf in the velocity U+ at" not in err
+    s = read_summary(out)
+    failed = [st for st in s["starts"] if "failed" in st]
+    assert len(failed) == 1 and "NaN or inf in the velocity U+" in failed[0]["failed"]
+    assert s["start"] != failed[0]["name"]
+    mesh = meshio.read(out / "result.vtu")
+    assert all(np.all(np.isfinite(v)) for v in mesh.point_data.values())
 
 
 def test_conic_solver_failure_exits_4(tmp_path, capsys, monkeypatch):
@@ -188,7 +192,8 @@ def test_conic_solver_failure_exits_4(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     assert main(["run", str(write_toml(tmp_path, FRACTURE)), "--out", str(out), "--quiet"]) == 4
     err = capsys.readouterr().err
-    assert "percussion: solver failure: velocity step (q = " in err and "NumericalError" in err
+    assert "percussion: solver failure: start 'continuation', stage 0 (q = 2.0), outer iteration 1: " in err
+    assert "velocity step (q = " in err and "NumericalError" in err and "start 'direct'" in err
     assert not out.exists() or not {"summary.json", "result.vtu"} & {p.name for p in out.iterdir()}
 
 
@@ -317,7 +322,10 @@ def test_damage_step_returns_the_minimizer_of_its_box_qp(t, beta_before, c, k, w
 # ------------------------------------------------------------ random valid scenarios
 
 BLOCK_H = math.sqrt((100.0 / 6) * (50.0 / 2))  # h̄ of the 6 x 2 block
-CONIC_FAILURE = re.compile(r"velocity step \(q = \S+\): conic solver ended with status \w+")
+CONIC_FAILURE = re.compile(
+    r"start '\w+', stage \d+ \(q = \S+\), outer iteration \d+: velocity step \(q = \S+\): "
+    r"the conic solver did not solve it \(statuses .*\)"
+)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])

@@ -43,6 +43,7 @@ def solve(
     progress: Callable[[dict], None] | None = None,
     beta_before=None,
     U_before=None,
+    on_start: Callable[[], None] | None = None,
 ) -> Result:
     """Solve the collision of ``scenario``.
 
@@ -50,7 +51,8 @@ def solve(
     ``checkpoint``: where to write the solver state after every outer iteration;
     ``progress``: called with each outer iteration's diagnostics;
     ``beta_before`` ``(n,)``, ``U_before`` ``(n, 2)``: nodal fields replacing the
-    scenario's uniform damage and rigid velocity before the collision.
+    scenario's uniform damage and rigid velocity before the collision;
+    ``on_start``: called once the problem is built and the checkpoint read, before solving.
     Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
     """
     problem = discretize(scenario, beta_before=beta_before, U_before=U_before)
@@ -58,8 +60,10 @@ def solve(
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
     starts = tuple(scenario.solver.starts)
+    if on_start is not None:
+        on_start()
     t0 = time.perf_counter()
-    best, outputs = solve_problem(
+    best, outputs, failures = solve_problem(
         problem,
         options_from(scenario),
         starts=starts,
@@ -93,6 +97,7 @@ def solve(
                 "wall_time_s": o.wall_time_s,
             }
             for o in outputs
-        ],
+        ]
+        + [{"name": name, "failed": message} for name, message in failures.items()],
         start=best.name,
     )

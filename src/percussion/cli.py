@@ -2,7 +2,8 @@
 
 Exit codes: 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
 3 solved but not converged (results written, marked ``converged: false``);
-4 the solver broke down (no result written; the last checkpoint is kept).
+4 the solver broke down (no result written; the last checkpoint is kept);
+130 interrupted (Ctrl-C; the checkpoint holds the last outer iteration).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-EXIT_OK, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_SOLVER = 0, 2, 3, 4
+EXIT_OK, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_SOLVER, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 
 _RUN_HELP = """\
 Solve one collision and write its results to DIR (default results/<name>/):
@@ -77,11 +78,12 @@ def _progress(quiet: bool):
 
 def _run(args) -> int:
     from . import api
-    from .output.report import write_outputs
+    from .output.report import clear_outputs, write_outputs
     from .solver import SolverFailure
 
     scenario = api.load(args.scenario, args.set)
     out = Path(args.out) if args.out else Path("results") / scenario.name
+    checkpoint = out / "checkpoint.npz"
     if not args.quiet:
         print(f"percussion: {scenario.name} -> {out}/", flush=True)
     t0 = time.perf_counter()
@@ -89,12 +91,25 @@ def _run(args) -> int:
         result = api.solve(
             scenario,
             restart=args.restart,
-            checkpoint=out / "checkpoint.npz",
+            checkpoint=checkpoint,
             progress=_progress(args.quiet or not (args.progress or sys.stdout.isatty())),
+            on_start=lambda: clear_outputs(out),
         )
     except SolverFailure as exc:
         print(f"percussion: solver failure: {exc}", file=sys.stderr)
+        if checkpoint.exists():
+            print(f"percussion: the last good state is in {checkpoint}; see docs/troubleshooting.md", file=sys.stderr)
         return EXIT_SOLVER
+    except KeyboardInterrupt:
+        print(f"\npercussion: interrupted; {checkpoint} holds the last outer iteration "
+              f"(continue with --restart {checkpoint})", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    for start in result.starts:
+        if "failed" in start:
+            print(f"percussion: warning: start '{start['name']}' broke down, the other start(s) gave the "
+                  f"answer: {start['failed']}", file=sys.stderr)
+    for warning in result.problem.warnings:
+        print(f"percussion: warning: {warning}", file=sys.stderr)
     written = write_outputs(result, out)
     s = written["summary"]
     print(
@@ -104,9 +119,11 @@ def _run(args) -> int:
         f"in {time.perf_counter() - t0:.1f} s; results in {out}/"
     )
     if not s["converged"]:
+        more = 2 * scenario.solver.max_iterations
         print(
-            "percussion: not converged within solver.max_iterations; try a larger "
-            "--set solver.max_iterations=..., or --restart from the checkpoint",
+            f"percussion: not converged within solver.max_iterations = {scenario.solver.max_iterations} "
+            f"(KKT residual {s['kkt_residual']:.1e}, asked {scenario.solver.kkt_tolerance:g}); continue with "
+            f"--restart {checkpoint} --set solver.max_iterations={more}",
             file=sys.stderr,
         )
         return EXIT_NOT_CONVERGED

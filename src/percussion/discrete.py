@@ -40,6 +40,7 @@ class DiscreteProblem:
     free_dofs: np.ndarray
     U_before: np.ndarray  # (2n,)
     beta_before: np.ndarray  # (n,)
+    warnings: tuple[str, ...] = ()  # what the user should know about this setup
 
     @property
     def n_nodes(self) -> int:
@@ -75,7 +76,15 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     given). ``beta_before`` (nodal, ``(n,)``) and ``U_before`` (nodal, ``(n, 2)``) replace
     the scenario's uniform damage and rigid velocity before the collision."""
     mesh = scenario.build_mesh() if mesh is None else mesh
+    if mesh.unused_nodes.size:
+        raise ScenarioError(
+            f"{scenario.source}: the mesh has {mesh.unused_nodes.size} node(s) that no cell uses "
+            f"(e.g. node {int(mesh.unused_nodes[0])}); remove them"
+        )
     validate_against_mesh(scenario, mesh)
+    warnings = []
+    if mesh.n_pieces > 1:
+        warnings.append(f"the mesh has {mesh.n_pieces} disconnected pieces")
     n = mesh.n_nodes
     rule = op.gauss_rule(mesh)
     nodes = mesh.nodes
@@ -88,8 +97,13 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
 
     contact_mass = sp.csr_matrix((2 * n, 2 * n))
     c_nodes, c_normals = [], []
-    for obstacle in scenario.obstacles:
+    for i, obstacle in enumerate(scenario.obstacles):
         touching = contact_nodes(mesh, obstacle)
+        if len(facets_within(touching)) == 0:
+            warnings.append(
+                f"obstacles[{i}] touches {touching.size} node(s) but no element edge: its lambda_s term acts "
+                f"on no contact surface (refine the mesh or widen the obstacle)"
+            )
         c_nodes.append(touching)
         c_normals.append(np.broadcast_to(-np.asarray(obstacle.normal, float), (touching.size, 2)))
         contact_mass = contact_mass + obstacle.lambda_s * op._interleave(
@@ -142,4 +156,5 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         free_dofs=np.nonzero(~clamped)[0],
         U_before=U_before,
         beta_before=beta_before,
+        warnings=tuple(warnings),
     )

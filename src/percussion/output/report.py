@@ -24,9 +24,43 @@ from .files import atomic_write_text
 from .plots import plot_cells, plot_damage, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
-__all__ = ["summary", "write_outputs", "regime", "fragment_dicts", "title_tag", "FRAGMENT_THRESHOLD"]
+__all__ = [
+    "summary",
+    "write_outputs",
+    "clear_outputs",
+    "regime",
+    "fragment_dicts",
+    "title_tag",
+    "FRAGMENT_THRESHOLD",
+    "OUTPUT_FILES",
+]
 
 FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
+
+OUTPUT_FILES = (
+    "summary.json",
+    "result.vtu",
+    "damage.png",
+    "velocity.png",
+    "divergence.png",
+    "fragments.png",
+    "lines.csv",
+    "lines.png",
+)
+
+
+def clear_outputs(out_dir: str | Path) -> None:
+    """Remove the results of an earlier run from ``out_dir`` (the checkpoint stays) and the
+    temporary files an interrupted run may have left, so that after a failure no stale
+    result stands next to the new checkpoint."""
+    out = Path(out_dir)
+    if not out.is_dir():
+        return
+    for name in OUTPUT_FILES:
+        (out / name).unlink(missing_ok=True)
+    for name in OUTPUT_FILES + ("checkpoint.npz",):
+        for leftover in list(out.glob(f".{Path(name).stem}.*.tmp*")) + list(out.glob(f".{name}.*.tmp")):
+            leftover.unlink(missing_ok=True)
 
 
 def _impact_speed(result: Result) -> float:
@@ -86,6 +120,7 @@ def summary(result: Result) -> dict:
         "fragment_threshold": FRAGMENT_THRESHOLD,
         "damaged_area_fraction": float(areas[~sound].sum() / areas.sum()),
         "regime": regime(result),
+        "warnings": list(result.problem.warnings),
     }
 
 

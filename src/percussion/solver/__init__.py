@@ -21,7 +21,7 @@ from dataclasses import asdict, replace
 from typing import Callable
 
 from ..discrete import DiscreteProblem
-from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, save_checkpoint
+from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import ContinuationOptions, SolveOutput, SolverFailure, initial_state, run_continuation
 
 __all__ = [
@@ -59,8 +59,10 @@ def solve_problem(
     scenario_dict: dict | None = None,
     progress: Callable[[dict], None] | None = None,
     workers: int | None = None,
-) -> tuple[SolveOutput, list[SolveOutput]]:
-    """Run every start (or resume from ``restart``); return the best and all of them.
+) -> tuple[SolveOutput, list[SolveOutput], dict[str, str]]:
+    """Run every start (or resume from ``restart``); return the best, all the finished
+    ones, and the failure message of each start that broke down (the run fails only when
+    every start does).
 
     The starts are independent and run in parallel threads (``workers``, default: one
     per start up to the number of CPUs; the conic solver releases the GIL). Each start
@@ -72,6 +74,7 @@ def solve_problem(
     one new run (``"restart"``) along the part of the new ``q_path`` below the ``q``
     reached (at least its last ``q``).
     """
+    fingerprint = mesh_fingerprint(problem.mesh)
     q_path = tuple(options.q_path)
     names = list(dict.fromkeys(starts))
     if len(q_path) == 1 and "continuation" in names and "direct" in names:
@@ -86,6 +89,8 @@ def solve_problem(
         for U in saved:
             if U.shape != problem.U_before.shape:
                 raise CheckpointError(f"the checkpoint is for {U.size // 2} nodes, the mesh has {problem.n_nodes}")
+        if restart.mesh is not None and restart.mesh != fingerprint:
+            raise CheckpointError("the checkpoint was written for another mesh (same number of nodes, other nodes or cells)")
         if _normalized(restart.scenario) == _normalized(scenario_dict):
             finished = {name: SolveOutput(**rec) for name, rec in restart.finished.items()}
             plan = dict(restart.running)
@@ -99,25 +104,34 @@ def solve_problem(
             plan[name] = replace(initial_state(problem, options), q_path=_start_path(name, q_path))
 
     lock = threading.Lock()
+    stop = threading.Event()
+    failures: dict[str, str] = {}
     published = {name: copy.deepcopy(st) for name, st in plan.items()}
 
     def save() -> None:  # called with the lock held
         if checkpoint_path is not None:
             done = {k: asdict(v) for k, v in finished.items()}
-            save_checkpoint(checkpoint_path, Checkpoint(dict(published), done, scenario_dict))
+            save_checkpoint(checkpoint_path, Checkpoint(dict(published), done, scenario_dict, fingerprint))
 
     def work(name: str) -> None:
         def on_iteration(st: SolverState) -> None:
             with lock:
                 published[name] = copy.deepcopy(st)
                 save()
+            if stop.is_set():
+                raise _Stopped
 
         def report(record: dict) -> None:
             if progress is not None:
                 with lock:
                     progress({"start": name, **record})
 
-        out = run_continuation(problem, options, plan[name], name=name, on_iteration=on_iteration, progress=report)
+        try:
+            out = run_continuation(problem, options, plan[name], name=name, on_iteration=on_iteration, progress=report)
+        except SolverFailure as exc:  # the other starts go on; the checkpoint keeps this one's last state
+            with lock:
+                failures[name] = str(exc)
+            return
         with lock:
             finished[name] = out
             published.pop(name, None)
@@ -129,12 +143,24 @@ def solve_problem(
         for name in todo:
             work(name)
     else:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
+        pool = ThreadPoolExecutor(max_workers=workers)
+        try:
             for future in [pool.submit(work, name) for name in todo]:
                 future.result()
-    outputs = [finished[n] for n in names]
+        except BaseException:  # Ctrl-C or a defect: stop the other starts at their next iteration
+            stop.set()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown()
+    outputs = [finished[n] for n in names if n in finished]
+    if not outputs:
+        raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
     best = min(outputs, key=lambda o: o.objective)
-    return best, outputs
+    return best, outputs, failures
+
+
+class _Stopped(Exception):
+    """Raised in a worker thread to stop its start when the run is interrupted."""
 
 
 def _continue_from(restart: Checkpoint, q_path: tuple[float, ...]) -> SolverState:

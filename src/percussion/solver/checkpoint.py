@@ -7,6 +7,7 @@ stopped and ends bit-for-bit as the uninterrupted run; with changed parameters (
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -63,6 +64,14 @@ class Checkpoint:
     running: dict = field(default_factory=dict)
     finished: dict = field(default_factory=dict)
     scenario: dict | None = None
+    mesh: str | None = None  # mesh_fingerprint of the mesh it was written for
+
+
+def mesh_fingerprint(mesh) -> str:
+    """Counts and a SHA-256 of the node coordinates and cells: which mesh a state belongs to."""
+    digest = hashlib.sha256(np.ascontiguousarray(mesh.nodes).tobytes())
+    digest.update(np.ascontiguousarray(mesh.cells).tobytes())
+    return f"{mesh.n_nodes}:{mesh.n_cells}:{digest.hexdigest()}"
 
 
 def _split(record: dict, prefix: str, arrays: dict) -> dict:
@@ -96,15 +105,26 @@ def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> None:
         },
         "finished": {name: _split(rec, f"finished__{name}__", arrays) for name, rec in checkpoint.finished.items()},
         "scenario": checkpoint.scenario,
+        "mesh": checkpoint.mesh,
     }
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()  # read once: os.umask is process-wide
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
@@ -124,4 +144,5 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         raise CheckpointError(f"checkpoint {path} cannot be read: {exc}") from None
     for st in running.values():
         st["q_path"] = tuple(st["q_path"])
-    return Checkpoint({name: SolverState(**st) for name, st in running.items()}, finished, meta.get("scenario"))
+    running_states = {name: SolverState(**st) for name, st in running.items()}
+    return Checkpoint(running_states, finished, meta.get("scenario"), meta.get("mesh"))

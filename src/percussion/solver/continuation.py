@@ -110,12 +110,16 @@ def run_continuation(
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
-            sol = step.solve(beta, tangent)
+            where = f"start '{name}', stage {state.stage} (q = {q}), outer iteration {state.iteration + 1}"
+            try:
+                sol = step.solve(beta, tangent)
+            except SolverFailure as exc:
+                raise SolverFailure(f"{where}: {exc}") from None
             U = sol.U
             beta = damage.solve(strain_rate_norm(problem, U), q, beta)
             J = objective(problem, U, beta, q)
+            _check_finite(where, U, beta, J)
             kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage)
-            _check_finite(state, U, beta, J)
             change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
             state.iteration += 1
             record = {
@@ -167,10 +171,7 @@ def run_continuation(
     )
 
 
-def _check_finite(state: SolverState, U, beta, J) -> None:
+def _check_finite(where: str, U, beta, J) -> None:
     for label, value in (("velocity U+", U), ("damage β+", beta), ("objective J", J)):
         if not np.all(np.isfinite(value)):
-            raise SolverFailure(
-                f"NaN or inf in the {label} at stage {state.stage} (q = {state.q}), "
-                f"outer iteration {state.iteration + 1}; the last checkpoint holds the previous state"
-            )
+            raise SolverFailure(f"{where}: NaN or inf in the {label}; the last checkpoint holds the previous state")

@@ -25,27 +25,34 @@ __all__ = ["DamageStep"]
 
 
 class DamageStep:
-    """Prepared box-constrained quadratic problem of the damage step."""
+    """Prepared box-constrained quadratic problem of the damage step.
+
+    ``H`` and :meth:`linear_term` give the problem in ``β``; it is solved for the
+    increment ``δ = β − β-`` (``−β- ≤ δ ≤ 0``), whose gradient
+    ``Hδ + g0``, ``g0 = Hβ- + l = 2k Kβ β- − 2w Mβ 1 + Nᵀ W (μ/q)||e||^q``, has no
+    cancellation between the large ``c`` terms: the step stays exact for any ``c``."""
 
     def __init__(self, problem: DiscreteProblem) -> None:
         self.problem = problem
         mat = problem.material
         self.H = (2.0 * (mat.c * problem.damage_mass + mat.k * problem.damage_stiffness)).tocsr()
         self.diag = self.H.diagonal()
-        mass_beta = problem.damage_mass
-        self.l_const = -2.0 * mat.c * (mass_beta @ problem.beta_before) - 2.0 * mat.w * np.asarray(
-            mass_beta.sum(axis=1)
-        ).ravel()
+        self.mass_row_sums = np.asarray(problem.damage_mass.sum(axis=1)).ravel()
+        self.l_const = -2.0 * mat.c * (problem.damage_mass @ problem.beta_before) - 2.0 * mat.w * self.mass_row_sums
+        self.g0_const = 2.0 * mat.k * (problem.damage_stiffness @ problem.beta_before) - 2.0 * mat.w * self.mass_row_sums
         self.upper = problem.beta_before
 
-    def linear_term(self, strain_norm: np.ndarray, q: float) -> np.ndarray:
-        """``l = Nᵀ W (μ/q)||e||^q − 2c Mβ β- − 2w Mβ 1``."""
+    def _drive(self, strain_norm: np.ndarray, q: float) -> np.ndarray:
         p = self.problem
-        drive = p.weights * (p.material.mu / q) * strain_norm**q
-        return p.interpolation.T @ drive + self.l_const
+        return p.interpolation.T @ (p.weights * (p.material.mu / q) * strain_norm**q)
+
+    def linear_term(self, strain_norm: np.ndarray, q: float) -> np.ndarray:
+        """``l = Nᵀ W (μ/q)||e||^q − 2c Mβ β- − 2w Mβ 1`` (the problem ``½βᵀHβ + lᵀβ``)."""
+        return self._drive(strain_norm, q) + self.l_const
 
     def gradient(self, beta: np.ndarray, strain_norm: np.ndarray, q: float) -> np.ndarray:
-        return self.H @ beta + self.linear_term(strain_norm, q)
+        """``∇Jβ(β) = H(β − β-) + g0``."""
+        return self.H @ (beta - self.upper) + self._drive(strain_norm, q) + self.g0_const
 
     def stationarity(self, beta: np.ndarray, strain_norm: np.ndarray, q: float) -> float:
         """``max |β − clip(β − ∇Jβ / diag H, 0, β-)|``: zero exactly at the minimizer."""
@@ -56,14 +63,14 @@ class DamageStep:
 
     def solve(self, strain_norm: np.ndarray, q: float, beta0: np.ndarray, max_iter: int = 100) -> np.ndarray:
         """The exact minimizer of ``Jβ`` on ``0 ≤ β ≤ β-`` (``beta0`` is the starting guess)."""
-        l = self.linear_term(strain_norm, q)
-        lo, up = np.zeros_like(self.upper), self.upper
+        g0 = self._drive(strain_norm, q) + self.g0_const
+        lo, up = -self.upper, np.zeros_like(self.upper)  # bounds of δ = β − β-
         if not np.any(self.diag > 0):  # c = k = 0: linear problem, bang-bang solution
-            return np.where(l < 0, up, lo)
-        beta = np.clip(beta0, lo, up)
+            return self.upper + np.where(g0 < 0, up, lo)
+        delta = np.clip(beta0 - self.upper, lo, up)
         seen = set()
         for _ in range(max_iter):
-            trial = beta - (self.H @ beta + l) / self.diag
+            trial = delta - (self.H @ delta + g0) / self.diag
             at_lo = trial <= lo
             at_up = (trial >= up) & ~at_lo
             key = (at_lo.tobytes(), at_up.tobytes())
@@ -71,38 +78,36 @@ class DamageStep:
                 break
             seen.add(key)
             free = ~(at_lo | at_up)
-            beta = np.where(at_lo, lo, np.where(at_up, up, 0.0))
+            delta = np.where(at_lo, lo, 0.0)
             if np.any(free):
-                Hff = self.H[free][:, free]
-                rhs = -(l[free] + self.H[free][:, ~free] @ beta[~free])
-                beta[free] = spla.spsolve(Hff.tocsc(), rhs)
-        else:
-            raise RuntimeError("damage step: the active-set method did not settle")
+                rhs = -(g0[free] + self.H[free][:, ~free] @ delta[~free])
+                delta[free] = spla.spsolve(self.H[free][:, free].tocsc(), rhs)
+        beta = self.upper + delta
         if self.stationarity(beta, strain_norm, q) > 1e-9:
-            beta = _projected_newton(self.H, l, lo, up, beta)
-        return beta
+            beta = self.upper + _projected_newton(self.H, g0, lo, up, np.clip(delta, lo, up))
+        return np.clip(beta, 0.0, self.upper)
 
 
-def _projected_newton(H: sp.csr_matrix, l: np.ndarray, lo: np.ndarray, up: np.ndarray, beta: np.ndarray) -> np.ndarray:
-    """Fallback when the active sets cycle: projected gradient with exact line search on
-    the free variables, then a Newton solve on the free set, until the projected
-    gradient vanishes (to 1e-12)."""
+def _projected_newton(H: sp.csr_matrix, l: np.ndarray, lo: np.ndarray, up: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Fallback when the active sets cycle: minimize ``½xᵀHx + lᵀx`` on ``[lo, up]`` by
+    projected gradient steps with exact line search, each followed by a Newton solve on
+    the free set, until the projected gradient vanishes (to 1e-12 relative)."""
     d = H.diagonal()
     for _ in range(1000):
-        g = H @ beta + l
-        free = ~(((beta <= lo) & (g > 0)) | ((beta >= up) & (g < 0)))
+        g = H @ x + l
+        free = ~(((x <= lo) & (g > 0)) | ((x >= up) & (g < 0)))
         pg = np.where(free, g, 0.0)
         if np.abs(pg).max(initial=0.0) <= 1e-12 * (1 + np.abs(l).max()):
             break
         step = -pg / d
         curv = step @ (H @ step)
         alpha = -(pg @ step) / curv if curv > 0 else 1.0
-        beta = np.clip(beta + alpha * step, lo, up)
+        x = np.clip(x + alpha * step, lo, up)
         if np.any(free):
-            bf = beta.copy()
-            rhs = -(l[free] + H[free][:, ~free] @ beta[~free])
-            bf[free] = spla.spsolve(H[free][:, free].tocsc(), rhs)
-            bf = np.clip(bf, lo, up)
-            if 0.5 * bf @ (H @ bf) + l @ bf <= 0.5 * beta @ (H @ beta) + l @ beta:
-                beta = bf
-    return beta
+            xf = x.copy()
+            rhs = -(l[free] + H[free][:, ~free] @ x[~free])
+            xf[free] = spla.spsolve(H[free][:, free].tocsc(), rhs)
+            xf = np.clip(xf, lo, up)
+            if 0.5 * xf @ (H @ xf) + l @ xf <= 0.5 * x @ (H @ x) + l @ x:
+                x = xf
+    return x

@@ -36,6 +36,14 @@ class SolverFailure(RuntimeError):
     """The inner conic solver did not reach a usable solution."""
 
 
+# Clarabel settings tried, in turn, when the default ones stall.
+RETRIES: tuple[dict, ...] = (
+    {"max_step_fraction": 0.9},
+    {"static_regularization_constant": 1e-7},
+    {"equilibrate_enable": False},
+)
+
+
 @dataclass
 class VelocitySolution:
     U: np.ndarray  # (2n,) velocity after
@@ -112,13 +120,18 @@ class VelocityStep:
         self.b = np.concatenate(blocks_b)
         self.cones = cones
         self.n_nonneg = (m, nc)
-        self.settings = clarabel.DefaultSettings()
-        self.settings.verbose = False
-        self.settings.tol_gap_abs = tol
-        self.settings.tol_gap_rel = tol
-        self.settings.tol_feas = tol
-        self.settings.max_iter = 400
-        self.settings.max_threads = 1
+        self.tol = tol
+        self.settings = self.clarabel_settings()
+
+    def clarabel_settings(self, **changes) -> "clarabel.DefaultSettings":
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = self.tol
+        settings.max_iter = 400
+        settings.max_threads = 1
+        for key, value in changes.items():
+            setattr(settings, key, value)
+        return settings
 
     def linear_cost(self, beta: np.ndarray, tangent: np.ndarray) -> np.ndarray:
         """Objective's linear coefficients for damage ``β`` and tangent points ``t̃_g``."""
@@ -133,15 +146,25 @@ class VelocityStep:
         return np.concatenate([self.c_u, w * self.es * (slope + 2.0 * mat.mu * b)])
 
     def solve(self, beta: np.ndarray, tangent: np.ndarray) -> VelocitySolution:
+        """The exact minimizer of the convexified step. When the interior-point method
+        stalls (``InsufficientProgress``, a spurious infeasibility certificate), it is
+        retried with more cautious settings in turn (:data:`RETRIES`); a problem that
+        solves at the first try is not affected."""
         c = self.linear_cost(beta, tangent)
-        solver = clarabel.DefaultSolver(self.P, c, self.A, self.b, self.cones, self.settings)
-        sol = solver.solve()
-        status = str(sol.status)
-        if "Solved" not in status:  # Solved or AlmostSolved
-            raise SolverFailure(f"velocity step (q = {self.q}): conic solver ended with status {status}")
-        x, z = np.asarray(sol.x), np.asarray(sol.z)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z))):
-            raise SolverFailure(f"velocity step (q = {self.q}): conic solver returned NaN or inf")
+        statuses = []
+        for changes in ({},) + RETRIES:
+            settings = self.clarabel_settings(**changes) if changes else self.settings
+            sol = clarabel.DefaultSolver(self.P, c, self.A, self.b, self.cones, settings).solve()
+            statuses.append(str(sol.status).rsplit(".", 1)[-1])
+            x, z = np.asarray(sol.x), np.asarray(sol.z)
+            if statuses[-1] in ("Solved", "AlmostSolved") and np.all(np.isfinite(x)) and np.all(np.isfinite(z)):
+                break
+        else:
+            raise SolverFailure(
+                f"velocity step (q = {self.q}): the conic solver did not solve it "
+                f"(statuses {', '.join(statuses)} with the default and {len(RETRIES)} more cautious settings)"
+            )
+        status = statuses[-1]
         p = self.problem
         U = np.zeros(2 * p.n_nodes)
         U[p.free_dofs] = self.V * x[: self.nf]
