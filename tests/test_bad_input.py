@@ -158,6 +158,13 @@ def checkpoint_of_another_mesh(folder: Path) -> None:
     (folder / "other" / "checkpoint.npz").rename(folder / "restart.npz")
 
 
+def checkpoint_of_a_transposed_mesh(folder: Path) -> None:
+    """A checkpoint of a 2 x 20 bar: as many nodes (63) as the 20 x 2 one, other mesh."""
+    other = write_scenario(folder, BASE.replace("nx = 20", "nx = 2").replace("ny = 2\n", "ny = 20\n"))
+    assert main(["run", str(other), "--out", str(folder / "other"), "--quiet"]) in (0, 3)
+    (folder / "other" / "checkpoint.npz").rename(folder / "restart.npz")
+
+
 def text_as_checkpoint(folder: Path) -> None:
     (folder / "restart.npz").write_text("not a checkpoint")
 
@@ -372,6 +379,12 @@ CASES = [
         "--set obstacles[5].gap=1: obstacles[5] does not exist: ",
         "scenario.toml has 3 [[obstacles]] (obstacles[0] to obstacles[2])",
         args=("--set", "obstacles[5].gap=1"),
+    ),
+    case(
+        "checkpoint of another mesh with as many nodes",
+        "the checkpoint was written for another mesh",
+        args=RESTART,
+        files=checkpoint_of_a_transposed_mesh,
     ),
     case(
         "checkpoint of another mesh",

@@ -103,7 +103,7 @@ def test_not_converged_exits_3_writes_results_and_says_what_to_try(tmp_path, cap
     err = capsys.readouterr().err
     assert code == 3
     assert "not converged within solver.max_iterations" in err
-    assert "--set solver.max_iterations=" in err and "--restart" in err
+    assert f"--restart {out}/checkpoint.npz --set solver.max_iterations=2" in err
     s = assert_finite_outputs(out)
     assert s["converged"] is False
     assert {"summary.json", "result.vtu", "checkpoint.npz"} <= {p.name for p in out.iterdir()}
@@ -195,6 +195,48 @@ def test_conic_solver_failure_exits_4(tmp_path, capsys, monkeypatch):
     assert "percussion: solver failure: start 'continuation', stage 0 (q = 2.0), outer iteration 1: " in err
     assert "velocity step (q = " in err and "NumericalError" in err and "start 'direct'" in err
     assert not out.exists() or not {"summary.json", "result.vtu"} & {p.name for p in out.iterdir()}
+
+
+def test_failed_run_leaves_no_stale_result(tmp_path, capsys, monkeypatch):
+    path, out = write_toml(tmp_path, FRACTURE), tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    NaNOnCall(monkeypatch, bad=1)
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--set", 'solver.starts=["direct"]']) == 4
+    assert {p.name for p in out.iterdir()} <= {"checkpoint.npz"}
+
+
+@pytest.mark.parametrize("mesh", [{"nx": 20, "ny": 2}, {"nx": 60, "ny": 4}])
+def test_weak_bar_that_stalled_the_conic_solver_solves(mesh):
+    """These cases ended in InsufficientProgress before the cautious retries."""
+    r = solve(make(SMALL_BAR, mesh=mesh, material={"w": 200.0}))
+    check_invariants(r)
+    assert r.converged
+
+
+@pytest.mark.parametrize("q", [1.01, 2.0])
+def test_without_the_concave_term_rigid_points_do_not_spoil_the_kkt_residual(q):
+    r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, material={"lambda": 0.0, "q": q},
+                   solver={"q_path": sorted({2.0, q}, reverse=True)}))
+    check_invariants(r)
+    assert r.converged and r.kkt["total"] < 1e-4
+
+
+def test_interrupt_stops_promptly_and_keeps_the_checkpoint(tmp_path):
+    path, out = write_toml(tmp_path, LONG), tmp_path / "out"
+    proc = subprocess.Popen(cli_process(str(path), "--out", str(out), "--quiet"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while signature(out / "checkpoint.npz") is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    t = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - t < 5.0  # at the end of the outer iterations in progress
+    assert b"Traceback" not in err and b"--restart" in err
+    assert load_checkpoint(out / "checkpoint.npz").running
+    assert not (out / "summary.json").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
 
 
 # ---------------------------------------------------------------------------- killed

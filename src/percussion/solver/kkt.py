@@ -8,8 +8,9 @@ At a solution ``(U, β)`` with multipliers ``p ≥ 0`` (cell pressure), ``r_N �
 * constitutive law (eq. 18): where ``e_g ≠ 0``,
   ``Σ_g = λ||e||^(r−2) e + μ b ||e||^(q−2) e`` (``b = (β- + β)/2``); where the point is
   rigid (``||e_g|| ≤ rigid_tol · V/h̄``) ``Σ_g`` is any element of the subdifferential:
-  unbounded for ``λ > 0`` (infinite slope of ``||e||^r``), the ball ``||Σ|| ≤ μb`` for
-  ``λ = 0, q = 1``, ``{0}`` otherwise — the multiplier found by the solver is projected on it;
+  unbounded for ``λ > 0`` (infinite slope of ``||e||^r``); for ``λ = 0`` the stresses of
+  the points with ``||e|| ≤ rigid_tol · V/h̄``, the ball ``||Σ|| ≤ μ b (rigid_tol V/h̄)^(q−1)``
+  (``μ b`` for ``q = 1``) — the multiplier found by the solver is projected on it;
 * complementarity: ``p · mean div(U + U-) = 0``, ``r_N · U·N = 0``;
 * damage (eq. 29): ``β`` minimizes the damage step's quadratic on ``[0, β-]``.
 
@@ -43,12 +44,13 @@ def constitutive_stress(problem: DiscreteProblem, U, beta, q: float, stress_gues
     guess = np.asarray(stress_guess)
     if mat.lam > 0:
         at_rigid = guess
-    elif q == 1.0:
-        norm = np.linalg.norm(guess, axis=1)
-        radius = mat.mu * b
-        at_rigid = guess * np.minimum(1.0, radius / np.maximum(norm, 1e-300))[:, None]
     else:
-        at_rigid = np.zeros_like(guess)
+        # {Σ = μ b ||e||^(q−2) e : ||e|| ≤ t_r} is the ball of radius μ b t_r^(q−1)
+        # (μ b for q = 1): "rigid to the tolerance t_r" admits these stresses
+        t_r = rigid_tol * velocity_scale / problem.mesh.h
+        radius = mat.mu * b * t_r ** (q - 1.0)
+        norm = np.linalg.norm(guess, axis=1)
+        at_rigid = guess * np.minimum(1.0, radius / np.maximum(norm, 1e-300))[:, None]
     stress[rigid] = at_rigid[rigid]
     return stress, rigid
 
