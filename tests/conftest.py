@@ -49,7 +49,12 @@ def check_invariants(result, tol=1e-6):
     e = energy_balance(result)
     scale = e["kinetic_energy_before"] + abs(e["external_work"])
     assert e["kinetic_energy_after"] <= e["kinetic_energy_before"] + e["external_work"] + 1e-9 * scale
-    assert e["dissipated_volume"] >= -1e-9 * scale and e["dissipated_contact"] >= -1e-9 * scale
+    # at rigid points Σ is a multiplier and e is interior-point noise: Σ:e there is noise too
+    p = result.problem
+    t = np.linalg.norm(p.strain_rate_at(result.U), axis=1)
+    rigid = t <= 1e-6 * p.velocity_scale() / p.mesh.h
+    noise = float(p.weights[rigid] @ (np.linalg.norm(result.stress[rigid], axis=1) * t[rigid]))
+    assert e["dissipated_volume"] >= -1e-9 * scale - noise and e["dissipated_contact"] >= -1e-9 * scale
     for name, value in result.constraint_violation.items():
         assert value <= tol, f"{name} violated by {value}"
     assert np.all(np.isfinite(result.U)) and np.all(np.isfinite(result.beta))

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .mesh import QuadMesh, read, rectangle
+from .mesh import MeshError, QuadMesh, read, rectangle
 
 __all__ = [
     "ScenarioError",
@@ -186,7 +186,10 @@ class Scenario:
             path = Path(g.file)
             if not path.is_absolute() and self.base_dir is not None:
                 path = self.base_dir / path
-            return read(path)
+            try:
+                return read(path)
+            except MeshError as exc:
+                raise MeshError(f"{self.source}: geometry.file = {g.file!r}: {exc}") from None
         raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle', 'annulus' or 'mesh')")
 
     def velocity_before(self, mesh: QuadMesh) -> np.ndarray:
