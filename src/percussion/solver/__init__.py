@@ -94,8 +94,7 @@ def solve_problem(
         if _normalized(restart.scenario) == _normalized(scenario_dict):
             finished = {name: SolveOutput(**rec) for name, rec in restart.finished.items()}
             plan = dict(restart.running)
-            order = [n for n in names if n in finished or n in plan] + [n for n in [*finished, *plan] if n not in names]
-            names = order + [n for n in names if n not in order]
+            names += [n for n in (*finished, *plan) if n not in names]  # e.g. an earlier "restart"
         else:
             plan = {"restart": _continue_from(restart, q_path)}
             names = ["restart"]
