@@ -1,0 +1,205 @@
+"""Performance benchmark (issue 3): the solver against its linear algebra and its peers.
+
+    python benchmarks/run.py [--quick] [--sizes 20,10,5] [--json benchmarks/results.json]
+
+Prints, and writes as JSON:
+
+1. the heavy falling bar at 12.5 m/s (fractures) and 1.5625 m/s (rigid rebound) on each
+   mesh size: elements, unknowns, Gauss points, wall time and peak memory of the whole
+   solve (each case in a fresh process), outer iterations per continuation stage, the time
+   of one factorization and one back-substitution of the SPD velocity matrix of SPEC §3
+   measured in the same process, the solve time as a multiple of their sum, and the
+   growth exponent of the time between mesh sizes;
+2. the discrete convex sub-problem (q = 1, λ = 0, β fixed at 1; same mesh, constraints and
+   quadrature) solved by this solver, by CVXPY + Clarabel (second-order-cone formulation,
+   the plastic term as a sum of norms at the Gauss points) and, on the smallest mesh only,
+   by SciPy's ``minimize`` (trust-constr) on a smoothed version; objectives and their gaps.
+   A coarse 40 × 2 mesh (h̄ = 100) is added for SciPy.
+
+``--quick`` runs h̄ = 20 only. Needs ``pip install cvxpy`` for part 2 (skipped otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import platform
+import resource
+import time
+
+import numpy as np
+
+BAR_12_5 = ["before.velocity=[0.0,-12500.0]"]
+BAR_1_56 = ["before.velocity=[0.0,-1562.5]"]
+
+
+def _mesh(h: float) -> list[str]:
+    return [f"mesh.nx={int(round(4000 / h))}", f"mesh.ny={int(round(200 / h))}"]
+
+
+def _case(args) -> dict:
+    """One full solve in this (fresh) process."""
+    h, overrides = args
+    import percussion
+    from percussion.discrete import discretize
+
+    from bench_core import time_factorization, velocity_matrix
+
+    scenario = percussion.load("falling-bar", _mesh(h) + overrides)
+    problem = discretize(scenario)
+    tf, ts, linear = time_factorization(velocity_matrix(problem))
+    t0 = time.perf_counter()
+    result = percussion.solve(scenario)
+    wall = time.perf_counter() - t0
+    stages: dict = {}
+    for rec in result.history:
+        key = f"{rec['start']} q={rec['q']:g}"
+        stages[key] = stages.get(key, 0) + 1
+    return {
+        "h": h,
+        "velocity": -float(scenario.before.velocity[1]),
+        "elements": problem.mesh.n_cells,
+        "unknowns": int(problem.free_dofs.size),
+        "gauss_points": int(problem.rule.n_points),
+        "wall_time_s": wall,
+        "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "outer_iterations": result.iterations,
+        "iterations_per_stage": stages,
+        "conic_iterations": result.conic_iterations,
+        "factorization_s": tf,
+        "back_substitution_s": ts,
+        "multiple": wall / (tf + ts),
+        "objective": result.objective,
+        "kkt_residual": result.kkt["total"],
+        "converged": result.converged,
+        "n_fragments_hint": int((result.beta <= 0.5).sum()),
+        "linear_solver": linear,
+    }
+
+
+def convex_subproblem(h: float, with_scipy: bool) -> dict:
+    """q = 1, λ = 0, β = 1 fixed (c huge: the damage cannot change): this solver vs CVXPY + Clarabel (vs SciPy)."""
+    import percussion
+    from percussion.discrete import discretize
+    from percussion.functional import objective
+
+    over = _mesh(h) + BAR_12_5 + ["material.q=1.0", "material.lambda=0.0", "material.c=1e30", "solver.q_path=[1.0]",
+                                 'solver.starts=["direct"]']
+    scenario = percussion.load("falling-bar", over)
+    t0 = time.perf_counter()
+    ours = percussion.solve(scenario)
+    t_ours = time.perf_counter() - t0
+    problem = ours.problem
+    row = {"h": h, "elements": problem.mesh.n_cells, "ours_s": t_ours, "ours_J": ours.objective}
+    try:
+        import cvxpy as cp
+    except ImportError:
+        row["cvxpy"] = "not installed"
+        return row
+    U, J_cvx, t_cvx = _cvxpy(problem, cp)
+    row.update(cvxpy_clarabel_s=t_cvx, cvxpy_clarabel_J=objective(problem, U, problem.beta_before, 1.0))
+    row["gap_cvxpy"] = (row["ours_J"] - row["cvxpy_clarabel_J"]) / abs(row["cvxpy_clarabel_J"])
+    if with_scipy:
+        U, t_sp = _scipy(problem)
+        row.update(scipy_s=t_sp, scipy_J=objective(problem, U, problem.beta_before, 1.0))
+        row["gap_scipy"] = (row["scipy_J"] - row["cvxpy_clarabel_J"]) / abs(row["cvxpy_clarabel_J"])
+    return row
+
+
+def _cvxpy(problem, cp):
+    mat = problem.material
+    free = problem.free_dofs
+    n = problem.U_before.size
+    Um = problem.U_before
+    w = problem.weights
+    x = cp.Variable(n)
+    e = cp.reshape(problem.strain_rate @ (x + Um) / 2, (w.size, 3), order="C")
+    J = (
+        0.5 * mat.rho * cp.quad_form(x - Um, problem.mass, assume_PSD=True)
+        + 0.5 * cp.quad_form(x + Um, problem.contact_mass, assume_PSD=True)
+        - problem.external_load @ x
+        + (2 * mat.mu * w) @ cp.norm(e, 2, axis=1)
+    )
+    cons = [problem.mean_divergence @ (x + Um) >= 0, problem.contact_operator @ x <= 0]
+    if free.size < n:
+        cons.append(x[problem.clamped_dofs] == 0)
+    prob = cp.Problem(cp.Minimize(J), cons)
+    t0 = time.perf_counter()
+    prob.solve(solver=cp.CLARABEL)
+    return np.asarray(x.value), prob.value, time.perf_counter() - t0
+
+
+def _scipy(problem, eps_rel=1e-6):
+    """SciPy trust-constr on the smoothed ``sqrt(||e||² + ε²)`` (small meshes only)."""
+    from scipy.optimize import LinearConstraint, minimize
+
+    mat = problem.material
+    Um = problem.U_before
+    V = problem.velocity_scale()
+    eps = eps_rel * V / problem.mesh.h
+    w = problem.weights
+    B, M, Mc, F = problem.strain_rate, problem.mass, problem.contact_mass, problem.external_load
+
+    def f(x):
+        e = (B @ ((x + Um) / 2)).reshape(-1, 3)
+        t = np.sqrt((e**2).sum(axis=1) + eps**2)
+        val = 0.5 * mat.rho * (x - Um) @ (M @ (x - Um)) + 0.5 * (x + Um) @ (Mc @ (x + Um)) - F @ x + (2 * mat.mu * w) @ t
+        grad = mat.rho * (M @ (x - Um)) + Mc @ (x + Um) - F + B.T @ (((2 * mat.mu * w) / t)[:, None] * e).ravel() / 2
+        return val, grad
+
+    cons = [
+        LinearConstraint(problem.mean_divergence.toarray(), -problem.mean_divergence @ Um, np.inf),
+        LinearConstraint(problem.contact_operator.toarray(), -np.inf, 0.0),
+    ]
+    t0 = time.perf_counter()
+    res = minimize(f, -Um, jac=True, method="trust-constr", constraints=cons, options={"maxiter": 3000, "gtol": 1e-10})
+    return res.x, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="h̄ = 20 only")
+    ap.add_argument("--sizes", default="20,10,5")
+    ap.add_argument("--json", default="benchmarks/results.json")
+    ap.add_argument("--skip-full", action="store_true", help="only the convex sub-problem")
+    args = ap.parse_args()
+    sizes = [20.0] if args.quick else [float(s) for s in args.sizes.split(",")]
+    print(f"machine: {platform.machine()}, {mp.cpu_count()} CPUs, python {platform.python_version()}")
+    out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "full": [], "convex": []}
+    if not args.skip_full:
+        print(f"\n{'h':>4s} {'V mm/s':>7s} {'elements':>8s} {'unknowns':>8s} {'gauss':>6s} {'wall s':>8s} {'MiB':>6s} "
+              f"{'outer':>5s} {'conic':>6s} {'factor s':>9s} {'solve s':>9s} {'x(f+s)':>7s} {'J':>13s} {'KKT':>8s}")
+        ctx = mp.get_context("spawn")
+        for overrides in (BAR_12_5, BAR_1_56):
+            rows = []
+            for h in sizes:
+                with ctx.Pool(1) as pool:
+                    r = pool.apply(_case, ((h, overrides),))
+                rows.append(r)
+                print(f"{r['h']:4g} {r['velocity']:7g} {r['elements']:8d} {r['unknowns']:8d} {r['gauss_points']:6d} "
+                      f"{r['wall_time_s']:8.1f} {r['peak_memory_mib']:6.0f} {r['outer_iterations']:5d} "
+                      f"{r['conic_iterations']:6d} {r['factorization_s']:9.4f} {r['back_substitution_s']:9.5f} "
+                      f"{r['multiple']:7.0f} {r['objective']:13.6e} {r['kkt_residual']:8.1e}", flush=True)
+                print(f"      iterations per stage: {r['iterations_per_stage']}")
+            for a, b in zip(rows, rows[1:]):
+                exponent = math.log(b["wall_time_s"] / a["wall_time_s"]) / math.log(b["elements"] / a["elements"])
+                print(f"      growth {a['elements']} -> {b['elements']} elements: time ~ N^{exponent:.2f}")
+                b["growth_exponent"] = exponent
+            out["full"] += rows
+    print(f"\nconvex sub-problem (q = 1, lambda = 0, beta = 1):")
+    for h in [100.0] + sizes[:2]:
+        row = convex_subproblem(h, with_scipy=h >= 100.0)
+        out["convex"].append(row)
+        print("  " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in row.items()),
+              flush=True)
+        gap = row.get("gap_cvxpy")
+        if gap is not None and abs(gap) > 1e-4:
+            print("  the objectives differ by more than 1e-4: the time comparison is void")
+    with open(args.json, "w") as fh:
+        json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
