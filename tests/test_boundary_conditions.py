@@ -108,3 +108,40 @@ def test_bad_fields_before_are_refused():
         discretize(s, beta_before=np.full(n, 1.5))
     with pytest.raises(ValueError, match="shape"):
         discretize(s, U_before=np.zeros((n, 3)))
+
+
+def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result(tmp_path):
+    """[before] from = result.vtu of a first collision: its β+ is the damage before the
+    second one (and, with from_velocity, its U+ the velocity before)."""
+    from percussion.cli import main
+    from percussion.output.vtu import read_vtu
+    from percussion.scenario import load, to_toml
+
+    first = make(SMALL_BAR, solver={"starts": ["direct"], "q_path": [1.01]})
+    (tmp_path / "first.toml").write_text(to_toml(first))
+    assert main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "one"), "--quiet"]) == 0
+    _, points, _ = read_vtu(tmp_path / "one" / "result.vtu")
+    assert points["beta_plus"].min() < 0.5  # the first collision broke the bar
+
+    second = load(tmp_path / "first.toml", ['before.from="one/result.vtu"', "before.from_velocity=true"])
+    r = solve(second)
+    check_invariants(r)
+    np.testing.assert_array_equal(r.beta_before, np.clip(points["beta_plus"], 0, 1))
+    np.testing.assert_array_equal(r.U_before, points["U_plus"])
+    assert np.all(r.beta_plus <= r.beta_before)
+    # with the damage only, the velocity before is the scenario's rigid fall
+    r2 = solve(load(tmp_path / "first.toml", ['before.from="one/result.vtu"']))
+    np.testing.assert_allclose(r2.U_before, np.broadcast_to([0.0, -12500.0], r2.U_before.shape))
+
+
+def test_an_earlier_result_on_another_mesh_is_refused(tmp_path, capsys):
+    from percussion.cli import main
+    from percussion.scenario import to_toml
+
+    first = make(SMALL_BAR, solver={"starts": ["direct"], "q_path": [1.01]})
+    (tmp_path / "first.toml").write_text(to_toml(first))
+    assert main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "one"), "--quiet"]) == 0
+    code = main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "two"), "--quiet",
+                 "--set", 'before.from="one/result.vtu"', "--set", "mesh.nx=10"])
+    assert code == 2
+    assert "is not this scenario's mesh" in capsys.readouterr().err

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+
+import numpy as np
 from typing import Callable
 
 from . import scenario as _scenario
 from .discrete import discretize
 from .result import Result
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 from .solver import Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
 
 __all__ = ["load", "solve", "options_from"]
@@ -24,6 +26,38 @@ __all__ = ["load", "solve", "options_from"]
 def load(source: str | Path, overrides=()) -> Scenario:
     """A built-in scenario by name, or a TOML file, with ``KEY=VALUE`` overrides."""
     return _scenario.load(source, overrides)
+
+
+def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_before):
+    """``β+`` (and, with ``from_velocity``, ``U+``) of an earlier run's ``result.vtu`` as
+    the state before this collision; the earlier mesh must be this one."""
+    from .mesh import MeshError
+    from .output.vtu import read_vtu
+
+    where = f"{scenario.source}: before.from = {scenario.before.from_result!r}"
+    try:
+        earlier, points, _ = read_vtu(path)
+    except (MeshError, OSError, ValueError) as exc:
+        raise ScenarioError(f"{where}: cannot read the earlier result: {exc}") from None
+    same = (
+        earlier.n_nodes == mesh.n_nodes
+        and earlier.n_cells == mesh.n_cells
+        and np.array_equal(earlier.cells, mesh.cells)
+        and np.allclose(earlier.nodes, mesh.nodes, rtol=0.0, atol=1e-9 * float(np.ptp(mesh.nodes, axis=0).max()))
+    )
+    if not same:
+        raise ScenarioError(
+            f"{where}: the earlier result's mesh ({earlier.n_nodes} nodes, {earlier.n_cells} cells) "
+            f"is not this scenario's mesh ({mesh.n_nodes} nodes, {mesh.n_cells} cells)"
+        )
+    for name in ("beta_plus",) + (("U_plus",) if scenario.before.from_velocity else ()):
+        if name not in points:
+            raise ScenarioError(f"{where}: the earlier result has no point field {name!r}")
+    if beta_before is None:
+        beta_before = np.clip(points["beta_plus"], 0.0, 1.0)
+    if U_before is None and scenario.before.from_velocity:
+        U_before = points["U_plus"]
+    return beta_before, U_before
 
 
 def options_from(scenario: Scenario) -> ContinuationOptions:
@@ -55,7 +89,11 @@ def solve(
     ``on_start``: called once the problem is built and the checkpoint read, before solving.
     Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
     """
-    problem = discretize(scenario, beta_before=beta_before, U_before=U_before)
+    mesh = scenario.build_mesh()
+    earlier = scenario.result_before_path()
+    if earlier is not None:
+        beta_before, U_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
+    problem = discretize(scenario, mesh=mesh, beta_before=beta_before, U_before=U_before)
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)

@@ -134,11 +134,16 @@ class Percussion:
 @dataclass(frozen=True)
 class Before:
     """State before the collision: rigid velocity ``velocity + angular_velocity × (x − centroid)``
-    and damage ``beta_before`` (a number, or later a previous result file)."""
+    and uniform damage ``damage``; or, for successive collisions, ``from_result``: the
+    ``result.vtu`` of an earlier run on the same mesh (TOML key ``from``, relative to the
+    scenario file), whose ``β+`` is the damage before and, when ``from_velocity``, whose
+    ``U+`` is the velocity before."""
 
     velocity: tuple[float, float] = (0.0, 0.0)
     angular_velocity: float = 0.0
     damage: float = 1.0
+    from_result: str | None = None
+    from_velocity: bool = False
 
 
 STARTS = ("continuation", "direct")
@@ -191,6 +196,13 @@ class Scenario:
             except MeshError as exc:
                 raise MeshError(f"{self.source}: geometry.file = {g.file!r}: {exc}") from None
         raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle', 'annulus' or 'mesh')")
+
+    def result_before_path(self) -> Path | None:
+        """The earlier ``result.vtu`` named by ``[before] from``, resolved against the scenario's folder."""
+        if self.before.from_result is None:
+            return None
+        path = Path(self.before.from_result)
+        return path if path.is_absolute() or self.base_dir is None else self.base_dir / path
 
     def velocity_before(self, mesh: QuadMesh) -> np.ndarray:
         """Nodal rigid velocity ``U-(x) = v + ω e_z × (x − x_c)``, shape ``(n, 2)``,
@@ -298,6 +310,12 @@ def _float(ctx: _Context, path: str, value: Any) -> float:
     if not math.isfinite(x):
         raise ctx.error(path, f"{path} = {_show(value)} is not finite: {_leaf(path)} must be a finite number")
     return x
+
+
+def _bool(ctx: _Context, path: str, value: Any) -> bool:
+    if not _is_bool(value):
+        raise _wrong_type(ctx, path, value, "true or false")
+    return bool(value)
 
 
 def _int(ctx: _Context, path: str, value: Any) -> int:
@@ -448,6 +466,8 @@ _SECTIONS: dict[str, _Section] = {
             "velocity": _Key(_point),
             "angular_velocity": _Key(_float),
             "damage": _Key(_float, rule=_CLOSED_UNIT),
+            "from": _Key(_string, attr="from_result"),
+            "from_velocity": _Key(_bool),
         },
     ),
     "solver": _Section(
