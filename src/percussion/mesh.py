@@ -105,18 +105,36 @@ class QuadMesh:
         used[self.cells] = True
         return np.nonzero(~used)[0]
 
-    @cached_property
-    def cell_pieces(self) -> np.ndarray:
-        """Piece number ``(n_cells,)`` of each cell, ``0 .. n_pieces - 1``: the connected
-        components of the cells through shared edges (numbered by their first cell)."""
+    def components(self, selected: np.ndarray) -> tuple[np.ndarray, int]:
+        """Connected pieces, through shared edges, of the cells where ``selected (m,)`` is
+        true: ``(label (m,), n)`` with ``label`` −1 outside the selection and the pieces
+        numbered ``0..n−1`` by decreasing area (ties: smallest cell index first)."""
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        pairs = self.cell_neighbours
-        n = self.n_cells
-        graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-        _, labels = connected_components(graph, directed=False)
-        return labels.astype(np.int64)
+        cells = np.flatnonzero(selected)
+        label = np.full(self.n_cells, -1, dtype=np.int64)
+        if cells.size == 0:
+            return label, 0
+        local = np.full(self.n_cells, -1, dtype=np.int64)
+        local[cells] = np.arange(cells.size)
+        a, b = local[self.cell_neighbours[:, 0]], local[self.cell_neighbours[:, 1]]
+        keep = (a >= 0) & (b >= 0)
+        graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(cells.size, cells.size))
+        n, piece = connected_components(graph, directed=False)
+        area = np.bincount(piece, self.cell_areas[cells], minlength=n)
+        first = np.full(n, self.n_cells, dtype=np.int64)
+        np.minimum.at(first, piece, cells)
+        rank = np.empty(n, dtype=np.int64)
+        rank[np.lexsort((first, -area))] = np.arange(n)
+        label[cells] = rank[piece]
+        return label, int(n)
+
+    @cached_property
+    def cell_pieces(self) -> np.ndarray:
+        """Piece number ``(n_cells,)`` of each cell, ``0 .. n_pieces - 1``: the connected
+        components of the cells through shared edges (by decreasing area)."""
+        return self.components(np.ones(self.n_cells, dtype=bool))[0]
 
     @cached_property
     def n_pieces(self) -> int:

@@ -11,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..mesh import QuadMesh
 
@@ -90,29 +88,12 @@ def find_fragments(
     if U_plus.shape != (mesh.n_nodes, 2):
         raise ValueError(f"U_plus must have shape ({mesh.n_nodes}, 2), got {U_plus.shape}")
 
-    sound = np.flatnonzero(cell_mean(mesh, beta_plus) > threshold)
-    fragment_id = np.full(mesh.n_cells, -1, dtype=np.int64)
-    if sound.size == 0:
+    fragment_id, n = mesh.components(cell_mean(mesh, beta_plus) > threshold)
+    if n == 0:
         return [], fragment_id
-
-    # Components of the graph of sound cells linked by shared edges.
-    pairs = mesh.cell_neighbours
-    local = np.full(mesh.n_cells, -1, dtype=np.int64)
-    local[sound] = np.arange(sound.size)
-    a, b = local[pairs[:, 0]], local[pairs[:, 1]]
-    keep = (a >= 0) & (b >= 0)
-    graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(sound.size, sound.size))
-    n, label = connected_components(graph, directed=False)
-
-    # Order the components: decreasing area, then smallest cell index.
+    sound = np.flatnonzero(fragment_id >= 0)
+    label = fragment_id[sound]
     area = np.bincount(label, mesh.cell_areas[sound], minlength=n)
-    first = np.full(n, mesh.n_cells, dtype=np.int64)
-    np.minimum.at(first, label, sound)
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.lexsort((first, -area))] = np.arange(n)
-    label = rank[label]
-    area = area[np.argsort(rank)]
-    fragment_id[sound] = label
 
     # Gauss-point positions, velocities and weights of the sound cells: (k, 4, ...).
     xe = mesh.nodes[mesh.cells[sound]]

@@ -89,24 +89,7 @@ def _stretches(facets: np.ndarray) -> int:
 def damaged_zones(mesh: QuadMesh, beta_plus: np.ndarray, threshold: float = THRESHOLD) -> tuple[np.ndarray, int]:
     """``(zone (m,), n_zones)``: each cell's damaged-zone number (−1 for sound cells), zones
     numbered by decreasing area (ties: smallest cell index first)."""
-    damaged = np.flatnonzero(cell_mean(mesh, beta_plus) <= threshold)
-    zone = np.full(mesh.n_cells, -1, dtype=np.int64)
-    if damaged.size == 0:
-        return zone, 0
-    local = np.full(mesh.n_cells, -1, dtype=np.int64)
-    local[damaged] = np.arange(damaged.size)
-    pairs = mesh.cell_neighbours
-    a, b = local[pairs[:, 0]], local[pairs[:, 1]]
-    keep = (a >= 0) & (b >= 0)
-    graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(damaged.size, damaged.size))
-    n, label = connected_components(graph, directed=False)
-    area = np.bincount(label, mesh.cell_areas[damaged], minlength=n)
-    first = np.full(n, mesh.n_cells, dtype=np.int64)
-    np.minimum.at(first, label, damaged)
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.lexsort((first, -area))] = np.arange(n)
-    zone[damaged] = rank[label]
-    return zone, n
+    return mesh.components(cell_mean(mesh, beta_plus) <= threshold)
 
 
 def classify(
