@@ -82,10 +82,13 @@ def test_run_writes_the_summary_contract(run_dir):
 def test_run_writes_fields_and_pictures(run_dir):
     d, _ = run_dir
     m = meshio.read(d / "out" / "result.vtu")
-    assert {"U_plus", "beta_plus"} <= set(m.point_data)
-    assert {"div_U_plus", "strain_rate_norm"} <= set(m.cell_data)
+    assert {"U_plus", "beta_plus", "U_before", "contact_reaction"} <= set(m.point_data)
+    assert {"div_U_plus", "strain_rate_norm", "pressure", "fragment_id"} <= set(m.cell_data)
+    assert np.all(m.cell_data["fragment_id"][0] == 0)  # one piece
+    assert np.all(m.cell_data["pressure"][0] >= 0) and np.all(m.point_data["contact_reaction"] >= 0)
     assert m.point_data["U_plus"].shape == (63, 3)
-    for name in ("damage.png", "velocity.png", "divergence.png", "checkpoint.npz"):
+    for name in ("damage.png", "velocity.png", "divergence.png", "fragments.png", "lines.png", "lines.csv",
+                 "checkpoint.npz"):
         assert (d / "out" / name).stat().st_size > 1000
 
 
