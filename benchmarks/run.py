@@ -86,7 +86,7 @@ def convex_subproblem(h: float, with_scipy: bool) -> dict:
     from percussion.functional import objective
 
     over = _mesh(h) + BAR_12_5 + ["material.q=1.0", "material.lambda=0.0", "material.c=1e30", "solver.q_path=[1.0]",
-                                 'solver.starts=["direct"]']
+                                 'solver.starts=["direct"]', "solver.kkt_tolerance=1e-3"]
     scenario = percussion.load("falling-bar", over)
     t0 = time.perf_counter()
     ours = percussion.solve(scenario)

@@ -136,12 +136,14 @@ def run_continuation(
             # the floor only matters for the concave term: without it (λ = 0) it is reached
             at_floor = state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0
             done = at_floor and change <= tol and (not final or kkt["total"] <= options.kkt_tolerance)
+            # a fixed point of the (deterministic) iteration: more iterations repeat it exactly
+            stuck = at_floor and np.array_equal(U, state.U) and np.array_equal(beta, state.beta)
             state.U, state.beta = U, beta
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
             state.kkt, state.objective_previous = kkt, J
             state.floor = max(state.floor * options.floor_factor, options.floor_min)
             state.converged = bool(done and final)
-            state.stage_done = done or (not final and state.iteration >= limit)
+            state.stage_done = done or stuck or (not final and state.iteration >= limit)
             state.history.append(record)
             state.elapsed_s = time.perf_counter() - t0
             if progress is not None:
