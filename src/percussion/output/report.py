@@ -88,9 +88,11 @@ def fragment_dicts(result: Result, fragments) -> list[dict]:
     return [{**f.to_dict(), **m} for f, m in zip(fragments, fragment_motions(result, fragments))]
 
 
-def summary(result: Result) -> dict:
-    """The ``summary.json`` dictionary (plain JSON types only)."""
-    fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+def summary(result: Result, fragments=None) -> dict:
+    """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
+    :func:`find_fragments` when the caller has them already."""
+    if fragments is None:
+        fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
     sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
     areas = result.mesh.cell_areas
     violation = result.constraint_violation
@@ -152,8 +154,8 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
     ``lines``) to ``out_dir``; return the summary and the written paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    data = _finite(summary(result))
-    _, fragment_id = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+    fragments, fragment_id = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+    data = _finite(summary(result, fragments))
     pressure = result.pressure
     contact = np.zeros(result.mesh.n_nodes)
     np.add.at(contact, result.problem.contact_nodes, result.contact_reaction)
