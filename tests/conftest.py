@@ -32,6 +32,21 @@ SMALL_BAR = {
 }
 
 
+# The falling bar's material (SPEC §4, printed values) as a TOML table, for tests that
+# write scenario files.
+BAR_MATERIAL_TOML = """\
+[material]
+rho = 3e-5
+mu = 500.0
+lambda = 100.0
+r = 0.5
+q = 1.01
+c = 1000.0
+k = 0.1
+w = 2000.0
+"""
+
+
 def make(base: dict, **changes):
     """A scenario from ``base`` with ``section={key: value}`` changes."""
     data = copy.deepcopy(base)

@@ -17,6 +17,8 @@ import meshio
 import numpy as np
 import pytest
 
+from conftest import BAR_MATERIAL_TOML
+
 from percussion.cli import main
 from percussion.mesh import MeshError, from_arrays, read, rectangle
 
@@ -59,16 +61,7 @@ BASE = f"""\
 name = "bar"
 
 {GEOMETRY}
-[material]
-rho = 3e-5
-mu = 500.0
-lambda = 100.0
-r = 0.5
-q = 1.01
-c = 1000.0
-k = 0.1
-w = 2000.0
-
+{BAR_MATERIAL_TOML}
 {OBSTACLES}
 [before]
 velocity = [0.0, -1562.5]

@@ -6,10 +6,12 @@ import meshio
 import numpy as np
 import pytest
 
+from conftest import BAR_MATERIAL_TOML
+
 from percussion.cli import main
 from percussion.scenario import load, to_dict
 
-TINY = """
+TINY = f"""
 name = "tiny-bar"
 [geometry]
 kind = "rectangle"
@@ -18,16 +20,7 @@ height = 200.0
 [mesh]
 nx = 20
 ny = 2
-[material]
-rho = 3e-5
-mu = 500.0
-lambda = 100.0
-r = 0.5
-q = 1.01
-c = 1000.0
-k = 0.1
-w = 2000.0
-[[obstacles]]
+{BAR_MATERIAL_TOML}[[obstacles]]
 segment = [[0.0, 0.0], [200.0, 0.0]]
 normal = [0.0, 1.0]
 lambda_s = 100.0

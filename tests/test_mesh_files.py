@@ -4,7 +4,7 @@ import meshio
 import numpy as np
 import pytest
 
-from conftest import SMALL_BAR, check_invariants, make
+from conftest import BAR_MATERIAL_TOML, SMALL_BAR, check_invariants, make
 from percussion import solve
 from percussion.scenario import load
 
@@ -16,16 +16,7 @@ name = "tilted-bar"
 [geometry]
 kind = "mesh"
 file = "{file}"
-[material]
-rho = 3e-5
-mu = 500.0
-lambda = 100.0
-r = 0.5
-q = 1.01
-c = 1000.0
-k = 0.1
-w = 2000.0
-{obstacles}
+{material}{obstacles}
 [before]
 velocity = {velocity}
 [solver]
@@ -51,7 +42,7 @@ def test_bar_tilted_by_30_degrees_from_a_mesh_file_gives_the_turned_solution(tmp
         )
     v = (R @ np.asarray(flat.before.velocity)).tolist()
     (tmp_path / "tilted.toml").write_text(
-        TOML.format(file="bar.vtu", obstacles="\n".join(blocks), velocity=f"[{v[0]!r}, {v[1]!r}]")
+        TOML.format(file="bar.vtu", material=BAR_MATERIAL_TOML, obstacles="\n".join(blocks), velocity=f"[{v[0]!r}, {v[1]!r}]")
     )
     tilted = load(tmp_path / "tilted.toml")
     r1 = solve(tilted)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import BAR_MATERIAL_TOML
+
 from percussion.mesh import rectangle
 from percussion.scenario import (
     Obstacle,
@@ -26,7 +28,7 @@ from percussion.scenario import (
 )
 
 # A small bar (400 x 20 mm, 20 x 2 cells) resting on one support under its left end.
-BASE = """\
+BASE = f"""\
 name = "bar"
 
 [geometry]
@@ -38,16 +40,7 @@ height = 20.0
 nx = 20
 ny = 2
 
-[material]
-rho = 3e-5
-mu = 500.0
-lambda = 100.0
-r = 0.5
-q = 1.01
-c = 1000.0
-k = 0.1
-w = 2000.0
-
+{BAR_MATERIAL_TOML}
 [[obstacles]]
 segment = [[0.0, 0.0], [40.0, 0.0]]
 normal = [0.0, 1.0]
