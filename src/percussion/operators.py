@@ -25,8 +25,11 @@ __all__ = [
     "scalar_mass",
     "vector_mass",
     "stiffness",
+    "cell_dofs",
     "strain_rate",
+    "strain_rate_local",
     "mean_divergence",
+    "mean_divergence_local",
     "facet_mass",
     "facet_load",
 ]
@@ -107,10 +110,14 @@ def stiffness(rule: GaussRule) -> sp.csr_matrix:
     return _assemble(rule.cells, ke, rule.n_nodes)
 
 
-def strain_rate(rule: GaussRule) -> sp.csr_matrix:
-    """``(3 n_points, 2 n)`` operator ``U -> [Exx, Eyy, √2 Exy]`` at every Gauss point
-    (row ``3 p + k`` for component ``k`` of point ``p``). ``E(U) = sym grad U``."""
-    m = rule.cells.shape[0]
+def cell_dofs(cells: np.ndarray) -> np.ndarray:
+    """``(m, 8)`` velocity dofs of each cell, ordered (local node, component)."""
+    return (2 * cells[:, :, None] + np.arange(2)[None, None, :]).reshape(cells.shape[0], 8)
+
+
+def strain_rate_local(rule: GaussRule) -> np.ndarray:
+    """``(m, 4, 3, 8)`` blocks of the strain-rate operator: ``[Exx, Eyy, √2 Exy]`` at Gauss
+    point ``g`` of cell ``c`` from the cell's dofs :func:`cell_dofs`."""
     gx = rule.grad[..., 0]  # (m, 4 pts, 4 nodes)
     gy = rule.grad[..., 1]
     s = 1.0 / np.sqrt(2.0)
@@ -124,26 +131,37 @@ def strain_rate(rule: GaussRule) -> sp.csr_matrix:
         ],
         axis=2,
     )
+    return vals.reshape(*vals.shape[:3], 8)
+
+
+def strain_rate(rule: GaussRule) -> sp.csr_matrix:
+    """``(3 n_points, 2 n)`` operator ``U -> [Exx, Eyy, √2 Exy]`` at every Gauss point
+    (row ``3 p + k`` for component ``k`` of point ``p``). ``E(U) = sym grad U``."""
+    m = rule.cells.shape[0]
+    vals = strain_rate_local(rule)
     rows = np.broadcast_to(
-        (3 * np.arange(4 * m).reshape(m, 4)[:, :, None, None, None] + np.arange(3)[None, None, :, None, None]),
-        vals.shape,
+        (3 * np.arange(4 * m).reshape(m, 4)[:, :, None, None] + np.arange(3)[None, None, :, None]), vals.shape
     )
-    dofs = 2 * rule.cells[:, None, None, :, None] + np.arange(2)[None, None, None, None, :]
-    cols = np.broadcast_to(dofs, vals.shape)
+    cols = np.broadcast_to(cell_dofs(rule.cells)[:, None, None, :], vals.shape)
     B = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(12 * m, 2 * rule.n_nodes))
     B.eliminate_zeros()
     return B
 
 
-def mean_divergence(rule: GaussRule) -> sp.csr_matrix:
-    """``(m, 2n)`` operator ``U -> (1/|K|) ∫_K div U`` (one value per cell, P0)."""
+def mean_divergence_local(rule: GaussRule) -> np.ndarray:
+    """``(m, 8)``: the cell-mean divergence ``(1/|K|) ∫_K div U`` from the cell's dofs."""
     m = rule.cells.shape[0]
     w = rule.weights.reshape(m, 4)
     area = w.sum(axis=1)
-    coef = np.einsum("cg,cgai->cai", w, rule.grad) / area[:, None, None]  # (m, 4, 2)
+    return (np.einsum("cg,cgai->cai", w, rule.grad) / area[:, None, None]).reshape(m, 8)
+
+
+def mean_divergence(rule: GaussRule) -> sp.csr_matrix:
+    """``(m, 2n)`` operator ``U -> (1/|K|) ∫_K div U`` (one value per cell, P0)."""
+    m = rule.cells.shape[0]
     rows = np.repeat(np.arange(m), 8)
-    cols = (2 * rule.cells[:, :, None] + np.arange(2)[None, None, :]).ravel()
-    return sp.csr_matrix((coef.ravel(), (rows, cols)), shape=(m, 2 * rule.n_nodes))
+    cols = cell_dofs(rule.cells).ravel()
+    return sp.csr_matrix((mean_divergence_local(rule).ravel(), (rows, cols)), shape=(m, 2 * rule.n_nodes))
 
 
 def facet_mass(nodes: np.ndarray, facets: np.ndarray, n_nodes: int) -> sp.csr_matrix:

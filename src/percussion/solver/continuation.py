@@ -112,7 +112,7 @@ def run_continuation(
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
             where = f"start '{name}', stage {state.stage} (q = {q}), outer iteration {state.iteration + 1}"
             try:
-                sol = step.solve(beta, tangent)
+                sol = step.solve(beta, tangent, U_guess=U)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
             U = sol.U

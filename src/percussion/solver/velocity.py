@@ -27,7 +27,9 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from .. import operators as op
 from ..discrete import DiscreteProblem
+from .interior_point import ConeQP, IPMFailure, solve_cone_qp
 
 __all__ = ["VelocityStep", "VelocitySolution", "SolverFailure"]
 
@@ -35,6 +37,10 @@ __all__ = ["VelocityStep", "VelocitySolution", "SolverFailure"]
 class SolverFailure(RuntimeError):
     """The inner conic solver did not reach a usable solution."""
 
+
+# "interior-point": the structured method of :mod:`.interior_point`, with Clarabel as the
+# fallback when it fails; "clarabel": the general conic solver only.
+METHODS = ("interior-point", "clarabel")
 
 # Clarabel settings tried, in turn, when the default ones stall.
 RETRIES: tuple[dict, ...] = (
@@ -57,7 +63,9 @@ class VelocitySolution:
 class VelocityStep:
     """Prepared conic program of the velocity step for one exponent ``q``."""
 
-    def __init__(self, problem: DiscreteProblem, q: float, tol: float = 1e-9) -> None:
+    def __init__(self, problem: DiscreteProblem, q: float, tol: float = 1e-9, method: str = "interior-point") -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown velocity solver {method!r}; known: {', '.join(METHODS)}")
         self.problem = problem
         self.q = float(q)
         mat = problem.material
@@ -65,13 +73,52 @@ class VelocityStep:
         self.h = problem.mesh.h
         self.es = self.V / self.h
         self.Js = mat.rho * self.V**2 * problem.area
-        free = problem.free_dofs
-        nf, ng = free.size, problem.rule.n_points
-        self.nf, self.ng = nf, ng
+        self.nf, self.ng = problem.free_dofs.size, problem.rule.n_points
         self.power = self.q > 1.0
+        self.tol = tol
+        self.method = method
+        self.qp = self._cone_qp()
+        self._clarabel_ready = False
+
+    def _cone_qp(self) -> ConeQP:
+        """The step as the structured problem of :mod:`.interior_point` (same scaling)."""
+        p, mat = self.problem, self.problem.material
+        V, es, Js, h = self.V, self.es, self.Js, self.h
+        n2 = 2 * p.n_nodes
+        clamped = np.zeros(n2, dtype=bool)
+        clamped[p.clamped_dofs] = True
+        K = mat.rho * p.mass + p.contact_mass
+        g = -mat.rho * (p.mass @ p.U_before) + p.contact_mass @ p.U_before - p.external_load
+        D = p.mean_divergence
+        C = p.contact_operator
+        nodes = p.contact_nodes
+        return ConeQP(
+            P=((V**2 / Js) * K).tocsr(),
+            c=(V / Js) * g,
+            E=((V / (2 * es)) * p.strain_rate).tocsr(),
+            f=(p.strain_rate @ p.U_before).reshape(-1, 3) / (2 * es),
+            E_local=(V / (2 * es)) * op.strain_rate_local(p.rule),
+            cell_dofs=op.cell_dofs(p.mesh.cells),
+            G=sp.vstack([h * D, -C], format="csr"),
+            h=np.concatenate([(h / V) * (D @ p.U_before), np.zeros(C.shape[0])]),
+            G_cell=h * op.mean_divergence_local(p.rule),
+            G_node=-p.contact_normals,
+            node_dofs=2 * nodes[:, None] + np.arange(2)[None, :],
+            clamped=clamped,
+            q=self.q,
+            offset=0.5 * float(p.U_before @ (K @ p.U_before)) / Js,
+        )
+
+    def _prepare_clarabel(self) -> None:
+        """The same step as a general conic program for Clarabel (built on first use)."""
+        if self._clarabel_ready:
+            return
+        problem, mat = self.problem, self.problem.material
+        V, es, Js, h = self.V, self.es, self.Js, self.h
+        free = problem.free_dofs
+        nf, ng = self.nf, self.ng
         nvar = nf + ng * (2 if self.power else 1)
         self.nvar = nvar
-        V, es, Js, h = self.V, self.es, self.Js, self.h
 
         # quadratic part: ρM + MΓ on the free dofs (scaled)
         K = (mat.rho * problem.mass + problem.contact_mass).tocsc()[free][:, free]
@@ -120,8 +167,8 @@ class VelocityStep:
         self.b = np.concatenate(blocks_b)
         self.cones = cones
         self.n_nonneg = (m, nc)
-        self.tol = tol
         self.settings = self.clarabel_settings()
+        self._clarabel_ready = True
 
     def clarabel_settings(self, **changes) -> "clarabel.DefaultSettings":
         settings = clarabel.DefaultSettings()
@@ -133,23 +180,58 @@ class VelocityStep:
             setattr(settings, key, value)
         return settings
 
-    def linear_cost(self, beta: np.ndarray, tangent: np.ndarray) -> np.ndarray:
-        """Objective's linear coefficients for damage ``β`` and tangent points ``t̃_g``."""
+    def point_costs(self, beta: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scaled ``(a_g, b_g)`` of ``φ_g(t̂) = a_g t̂ + b_g t̂^q`` at each Gauss point: the
+        tangent slope ``2λ t̃^(r−1)`` and ``(2μ/q)(β- + β)/2``, times ``w_g``."""
         p, mat, q = self.problem, self.problem.material, self.q
         w = p.weights / self.Js
         b = p.interpolation @ (0.5 * (p.beta_before + beta))
         slope = 2.0 * mat.lam * tangent ** (mat.r - 1.0) if mat.lam > 0 else np.zeros(self.ng)
-        if self.power:
-            c_t = w * self.es * slope
-            c_s = w * self.es**self.q * (2.0 * mat.mu / q) * b
-            return np.concatenate([self.c_u, c_t, c_s])
-        return np.concatenate([self.c_u, w * self.es * (slope + 2.0 * mat.mu * b)])
+        return w * self.es * slope, w * self.es**q * (2.0 * mat.mu / q) * b
 
-    def solve(self, beta: np.ndarray, tangent: np.ndarray) -> VelocitySolution:
-        """The exact minimizer of the convexified step. When the interior-point method
-        stalls (``InsufficientProgress``, a spurious infeasibility certificate), it is
-        retried with more cautious settings in turn (:data:`RETRIES`); a problem that
-        solves at the first try is not affected."""
+    def linear_cost(self, beta: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+        """Clarabel's linear objective for damage ``β`` and tangent points ``t̃_g``."""
+        a, b = self.point_costs(beta, tangent)
+        if self.power:
+            return np.concatenate([self.c_u, a, b])
+        return np.concatenate([self.c_u, a + b])
+
+    def solve(self, beta: np.ndarray, tangent: np.ndarray, U_guess: np.ndarray | None = None) -> VelocitySolution:
+        """The exact minimizer of the convexified step, by the structured interior-point
+        method started from ``U_guess`` (default ``U-``); if that fails, by Clarabel."""
+        if self.method == "interior-point":
+            try:
+                return self.solve_structured(beta, tangent, U_guess)
+            except IPMFailure as exc:
+                self.fallback = str(exc)
+        return self.solve_clarabel(beta, tangent)
+
+    def solve_structured(self, beta, tangent, U_guess=None) -> VelocitySolution:
+        a, b = self.point_costs(beta, tangent)
+        U0 = self.problem.U_before if U_guess is None else U_guess
+        res = solve_cone_qp(self.qp, a, b, U0 / self.V, tol=self.tol)
+        if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
+            raise IPMFailure("non-finite solution")
+        p = self.problem
+        U = self.V * res.x
+        U[p.clamped_dofs] = 0.0
+        m = p.mesh.n_cells
+        return self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, "Solved (interior-point)")
+
+    def _solution(self, U, z_div, z_con, z_soc, iterations, status) -> VelocitySolution:
+        """Multipliers in physical units from the scaled duals."""
+        p = self.problem
+        pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_areas)
+        reaction = (self.Js / self.V) * z_con
+        stress = -self.Js * z_soc[:, 1:] / (2.0 * self.es * p.weights[:, None])
+        return VelocitySolution(U, stress, pressure, reaction, int(iterations), status)
+
+    def solve_clarabel(self, beta: np.ndarray, tangent: np.ndarray) -> VelocitySolution:
+        """The exact minimizer by Clarabel. When the interior-point method stalls
+        (``InsufficientProgress``, a spurious infeasibility certificate), it is retried
+        with more cautious settings in turn (:data:`RETRIES`); a problem that solves at
+        the first try is not affected."""
+        self._prepare_clarabel()
         c = self.linear_cost(beta, tangent)
         statuses = []
         for changes in ({},) + RETRIES:
@@ -164,17 +246,12 @@ class VelocityStep:
                 f"velocity step (q = {self.q}): the conic solver did not solve it "
                 f"(statuses {', '.join(statuses)} with the default and {len(RETRIES)} more cautious settings)"
             )
-        status = statuses[-1]
         p = self.problem
         U = np.zeros(2 * p.n_nodes)
         U[p.free_dofs] = self.V * x[: self.nf]
         m, nc = self.n_nonneg
-        areas = p.mesh.cell_areas
-        pressure = self.Js * self.h * z[:m] / (self.V * areas)
-        reaction = (self.Js / self.V) * z[m : m + nc]
         z_soc = z[m + nc : m + nc + 4 * self.ng].reshape(self.ng, 4)
-        stress = -self.Js * z_soc[:, 1:] / (2.0 * self.es * p.weights[:, None])
-        return VelocitySolution(U, stress, pressure, reaction, int(sol.iterations), status)
+        return self._solution(U, z[:m], z[m : m + nc], z_soc, sol.iterations, statuses[-1])
 
 
 def _expand_indptr(indptr: np.ndarray, target_rows: np.ndarray, n_rows: int) -> np.ndarray:
