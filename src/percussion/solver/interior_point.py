@@ -17,11 +17,14 @@ system is reduced, point by point, to one sparse symmetric positive definite sys
 ``x`` with the sparsity of the Q1 velocity matrix:
 
 ``(P + Σ_g E_gᵀ S_g E_g + Gᵀ diag(y/s) G) Δx = rhs``,
-``S_g = H_ee − H_et H_teᵀ/(φ_g'' + H_tt)``, ``H = W_g⁻²``,
+``S_g = H_ee − H_et H_teᵀ/(φ_g'' + H_tt)``, ``H = W_g⁻²``.
 
-assembled cell by cell (8×8 blocks, vectorized) into a fixed pattern and factored by an
-LDLᵀ (``qdldl``) whose symbolic analysis is done once. The cone variables, slacks and
-multipliers are recovered pointwise.
+With ``H = η⁻²(2 v vᵀ − J)`` (``v = J w̄``, the NT scaling point) ``S_g`` is the identity
+plus a rank-one term, ``S_g = η⁻² I + c_g w̄1 w̄1ᵀ``, so each cell's 8×8 block is
+``Σ_g η_g⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ`` with ``E_gᵀE_g`` computed once. The blocks
+are summed into a fixed pattern and factored by an LDLᵀ (``qdldl``) whose symbolic
+analysis is done once per problem. Cone variables, slacks and multipliers are recovered
+point by point; arrays of cone quantities are stored component-major, ``(4, ng)``.
 
 The duals ``z_g`` (cones) and ``y`` (inequalities) have the sign and scaling of a conic
 solver's, so the caller turns them into stresses, pressures and reactions unchanged.
@@ -29,20 +32,19 @@ solver's, so the caller turns them into stresses, pressures and reactions unchan
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-__all__ = ["ConeQP", "IPMFailure", "IPMResult", "solve_cone_qp"]
+__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult"]
 
-
-import os
 _DEBUG = bool(os.environ.get("PERCUSSION_IPM_DEBUG"))
-_REFINE = int(os.environ.get("PERCUSSION_IPM_REFINE", "0"))
 _ALMOST = 1e-6  # accepted when the iteration stalls (cf. Clarabel's reduced tolerances)
-_RESTORE = not os.environ.get("PERCUSSION_IPM_NORESTORE")
+_BALANCE = 100.0  # re-centre when the residual exceeds the relative gap this much ...
+_SIGMA_MIN = 0.1  # ... with at least this centring parameter
 
 
 class IPMFailure(RuntimeError):
@@ -78,7 +80,7 @@ class ConeQP:
 class IPMResult:
     x: np.ndarray
     t: np.ndarray
-    z: np.ndarray  # (ng, 4) cone duals
+    z: np.ndarray  # (ng, 4) cone duals (point-major, as a conic solver returns them)
     y: np.ndarray  # (m + nc,) inequality duals
     iterations: int
     objective: float
@@ -86,50 +88,59 @@ class IPMResult:
 
 
 # ---------------------------------------------------------------- second-order cone algebra
+# A cone quantity is a (4, ng) array: row 0 the scalar part, rows 1–3 the vector part.
 
 
-def _dot3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Row-wise dot product of ``(n, 3)`` arrays."""
-    return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2]
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Point-wise dot product of ``(k, ng)`` arrays."""
+    out = u[0] * v[0]
+    for i in range(1, u.shape[0]):
+        out += u[i] * v[i]
+    return out
 
 
 def _jdet(v: np.ndarray) -> np.ndarray:
     """``v0² − ||v1||²`` computed as ``(v0 − ||v1||)(v0 + ||v1||)``."""
-    r = np.sqrt(_dot3(v[:, 1:], v[:, 1:]))
-    return (v[:, 0] - r) * (v[:, 0] + r)
+    r = np.sqrt(_dot(v[1:], v[1:]))
+    return (v[0] - r) * (v[0] + r)
 
 
 def _jordan(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Jordan product ``u ∘ v = (uᵀv, u0 v1 + v0 u1)``."""
     out = np.empty_like(u)
-    out[:, 0] = u[:, 0] * v[:, 0] + _dot3(u[:, 1:], v[:, 1:])
-    out[:, 1:] = u[:, :1] * v[:, 1:] + v[:, :1] * u[:, 1:]
+    out[0] = _dot(u, v)
+    out[1:] = u[0] * v[1:] + v[0] * u[1:]
     return out
 
 
 def _jordan_solve(lam: np.ndarray, r: np.ndarray) -> np.ndarray:
     """``x`` with ``lam ∘ x = r``."""
     x = np.empty_like(r)
-    x[:, 0] = (lam[:, 0] * r[:, 0] - _dot3(lam[:, 1:], r[:, 1:])) / _jdet(lam)
-    x[:, 1:] = (r[:, 1:] - x[:, :1] * lam[:, 1:]) / lam[:, :1]
+    x[0] = (lam[0] * r[0] - _dot(lam[1:], r[1:])) / _jdet(lam)
+    x[1:] = (r[1:] - x[0] * lam[1:]) / lam[0]
     return x
 
 
-def _max_step_soc(s: np.ndarray, ds: np.ndarray) -> np.ndarray:
-    """Largest ``α`` with ``s + α ds`` in the cone, per cone (``inf`` when unbounded)."""
+def _max_step_soc(s: np.ndarray, ds: np.ndarray) -> float:
+    """Largest ``α`` with ``s + α ds`` in every cone (``inf`` when unbounded): the
+    smallest positive root of ``jdet(s + α ds) = a α² + 2 b α + c``."""
     a = _jdet(ds)
-    b = s[:, 0] * ds[:, 0] - _dot3(s[:, 1:], ds[:, 1:])
+    b = s[0] * ds[0] - _dot(s[1:], ds[1:])
     c = _jdet(s)
     disc = b * b - a * c
     ok = (disc >= 0) & ((a < 0) | (b < 0))
-    alpha = np.full(s.shape[0], np.inf)
-    root = np.sqrt(np.where(ok, disc, 0.0))
-    alpha[ok] = c[ok] / (root[ok] - b[ok])
-    return alpha
+    if not np.any(ok):
+        return np.inf
+    return float(np.min(c[ok] / (np.sqrt(disc[ok]) - b[ok])))
 
 
 def _strictly_inside(v: np.ndarray) -> bool:
-    return bool(np.all(v[:, 0] > 0) and np.all(_jdet(v) > 0))
+    return bool(np.all(v[0] > 0) and np.all(_jdet(v) > 0))
+
+
+def _max_step_nonneg(s: np.ndarray, ds: np.ndarray) -> float:
+    neg = ds < 0
+    return float(np.min(-s[neg] / ds[neg])) if np.any(neg) else np.inf
 
 
 def _rel(r: np.ndarray, *terms) -> float:
@@ -138,62 +149,59 @@ def _rel(r: np.ndarray, *terms) -> float:
     return float(np.abs(r).max(initial=0.0)) / scale
 
 
-def _max_step_nonneg(s: np.ndarray, ds: np.ndarray) -> float:
-    neg = ds < 0
-    return float(np.min(-s[neg] / ds[neg])) if np.any(neg) else np.inf
-
-
 class _NTScaling:
-    """Nesterov–Todd scaling ``W = η W̄`` of each cone at ``(s, z)``: ``W z = W⁻¹ s = λ``."""
+    """Nesterov–Todd scaling ``W = η W̄`` of each cone at ``(s, z)``: ``W z = W⁻¹ s = λ``.
+
+    ``W̄ = [[w̄0, w̄1ᵀ], [w̄1, I + w̄1w̄1ᵀ/(1 + w̄0)]]``, ``W̄⁻¹ = J W̄ J``,
+    ``W⁻² = η⁻²(2 v vᵀ − J)`` with ``v = J w̄`` and ``J = diag(1, −1, −1, −1)``."""
 
     def __init__(self, s: np.ndarray, z: np.ndarray) -> None:
         ds, dz = np.sqrt(_jdet(s)), np.sqrt(_jdet(z))
-        sb, zb = s / ds[:, None], z / dz[:, None]
-        gamma = np.sqrt(0.5 * (1.0 + sb[:, 0] * zb[:, 0] + _dot3(sb[:, 1:], zb[:, 1:])))
+        sb, zb = s / ds, z / dz
+        gamma = np.sqrt(0.5 * (1.0 + _dot(sb, zb)))
         w = np.empty_like(s)
-        w[:, 0] = (sb[:, 0] + zb[:, 0]) / (2 * gamma)
-        w[:, 1:] = (sb[:, 1:] - zb[:, 1:]) / (2 * gamma)[:, None]
+        w[0] = sb[0] + zb[0]
+        w[1:] = sb[1:] - zb[1:]
+        w /= 2 * gamma
         self.w = w
         self.eta = np.sqrt(ds / dz)
 
     def _apply_bar(self, v: np.ndarray) -> np.ndarray:
         w = self.w
-        w1v1 = _dot3(w[:, 1:], v[:, 1:])
+        w1v1 = _dot(w[1:], v[1:])
         out = np.empty_like(v)
-        out[:, 0] = w[:, 0] * v[:, 0] + w1v1
-        out[:, 1:] = v[:, 1:] + (v[:, :1] + (w1v1 / (1.0 + w[:, 0]))[:, None]) * w[:, 1:]
+        out[0] = w[0] * v[0] + w1v1
+        out[1:] = v[1:] + (v[0] + w1v1 / (1.0 + w[0])) * w[1:]
         return out
 
     def apply(self, v: np.ndarray) -> np.ndarray:
         """``W v``."""
-        return self.eta[:, None] * self._apply_bar(v)
+        return self.eta * self._apply_bar(v)
 
     def apply_inverse(self, v: np.ndarray) -> np.ndarray:
         """``W⁻¹ v = η⁻¹ J W̄ J v``."""
         Jv = v.copy()
-        Jv[:, 1:] *= -1
+        Jv[1:] *= -1
         out = self._apply_bar(Jv)
-        out[:, 1:] *= -1
-        return out / self.eta[:, None]
+        out[1:] *= -1
+        return out / self.eta
 
-    def inverse_square(self) -> np.ndarray:
-        """``H = W⁻² = η⁻² (2 (Jw̄)(Jw̄)ᵀ − J)``, shape ``(ng, 4, 4)``."""
-        Jw = self.w.copy()
-        Jw[:, 1:] *= -1
-        H = 2.0 * Jw[:, :, None] * Jw[:, None, :]
-        H[:, 0, 0] -= 1.0
-        H[:, 1, 1] += 1.0
-        H[:, 2, 2] += 1.0
-        H[:, 3, 3] += 1.0
-        return H / (self.eta**2)[:, None, None]
+    def apply_inverse_square(self, v: np.ndarray) -> np.ndarray:
+        """``W⁻² v = η⁻²(2 (Jw̄)(Jw̄ · v) − J v)``."""
+        w = self.w
+        c = 2.0 * (w[0] * v[0] - _dot(w[1:], v[1:]))
+        out = np.empty_like(v)
+        out[0] = c * w[0] - v[0]
+        out[1:] = v[1:] - c * w[1:]
+        return out / self.eta**2
 
 
 # ---------------------------------------------------------------- the reduced system
 
 
 class _ReducedSystem:
-    """``P + Σ E_gᵀ S_g E_g + Gᵀ D G`` assembled into a fixed upper-triangular CSC pattern
-    and factored with the symbolic analysis reused."""
+    """``P + Σ_c K_c + Σ_j K_j`` (cell and contact-node blocks) assembled into a fixed
+    upper-triangular CSC pattern and factored with the symbolic analysis reused."""
 
     def __init__(self, qp: ConeQP) -> None:
         n = qp.P.shape[0]
@@ -215,7 +223,8 @@ class _ReducedSystem:
         pattern.sum_duplicates()
         pattern.sort_indices()
         self.indices, self.indptr = pattern.indices.copy(), pattern.indptr.copy()
-        keys = np.repeat(np.arange(n), np.diff(self.indptr)).astype(np.int64) * n + self.indices
+        cols = np.repeat(np.arange(n), np.diff(self.indptr))
+        keys = cols.astype(np.int64) * n + self.indices
 
         def position(r, c):
             return np.searchsorted(keys, c.astype(np.int64) * n + r)
@@ -225,16 +234,13 @@ class _ReducedSystem:
         self.pos_nd = position(rows_nd[upper_nd], cols_nd[upper_nd])
         self.P_data = np.bincount(position(Pu.row, Pu.col), weights=Pu.data, minlength=keys.size)
         clamped = qp.clamped
-        r_of = self.indices
-        c_of = np.repeat(np.arange(n), np.diff(self.indptr))
-        self.clamped_entries = clamped[r_of] | clamped[c_of]
-        self.clamped_diag = position(np.nonzero(clamped)[0], np.nonzero(clamped)[0])
+        self.clamped_entries = clamped[self.indices] | clamped[cols]
+        held = np.nonzero(clamped)[0]
+        self.clamped_diag = position(held, held)
         self.nnz = keys.size
-        self.rows, self.cols = r_of, c_of
         self.factor: qdldl.Solver | None = None
-        self.matrix: sp.csc_matrix | None = None
 
-    def assemble_and_factor(self, K_cell: np.ndarray, K_node: np.ndarray) -> None:
+    def factorize(self, K_cell: np.ndarray, K_node: np.ndarray) -> None:
         data = self.P_data.copy()
         data += np.bincount(self.pos_el, weights=K_cell[self.upper_el], minlength=self.nnz)
         if K_node.size:
@@ -246,7 +252,6 @@ class _ReducedSystem:
             self.factor = qdldl.Solver(A, upper=True)
         else:
             self.factor.update(A, upper=True)
-        self.matrix = A
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self.factor.solve(rhs)
@@ -255,170 +260,184 @@ class _ReducedSystem:
 # ---------------------------------------------------------------- the method
 
 
-def solve_cone_qp(
-    qp: ConeQP,
-    a: np.ndarray,
-    b: np.ndarray,
-    x0: np.ndarray,
-    tol: float = 1e-9,
-    max_iterations: int = 100,
-    step_fraction: float = 0.99,
-) -> IPMResult:
-    """Minimize the structured problem with ``φ_g(t) = a_g t + b_g t^q`` from the primal
-    guess ``x0`` (any point: the inequalities may be violated there)."""
-    q = qp.q
-    smooth = q > 1.0
-    ng, m_lin = qp.f.shape[0], qp.h.size
-    n_cell = qp.cell_dofs.shape[0]
-    free = ~qp.clamped
-    system = _ReducedSystem(qp)
-    E, ET, G, GT = qp.E, qp.E.T.tocsr(), qp.G, qp.G.T.tocsr()
-    E_local_T = np.ascontiguousarray(qp.E_local.reshape(n_cell, 12, 8).transpose(0, 2, 1))
+class ConeQPSolver:
+    """Mehrotra predictor–corrector for one :class:`ConeQP`; everything that does not
+    depend on the costs ``(a, b)`` (operators in the order used, ``E_gᵀE_g``, the
+    symbolic factorization) is prepared once and reused by every :meth:`solve`."""
 
-    def dphi(t):
-        return a + b * q * t ** (q - 1.0) if smooth else a + b
+    def __init__(self, qp: ConeQP) -> None:
+        self.qp = qp
+        ng = qp.f.shape[0]
+        self.ng, self.n_cell = ng, qp.cell_dofs.shape[0]
+        # E with component-major rows: (E x) reshaped to (3, ng) without a copy
+        order = (3 * np.arange(ng)[None, :] + np.arange(3)[:, None]).ravel()
+        self.E = qp.E[order].tocsr()
+        self.ET = self.E.T.tocsr()
+        self.f = np.ascontiguousarray(qp.f.T)
+        self.G, self.GT = qp.G.tocsr(), qp.G.T.tocsr()
+        m = self.n_cell
+        El = qp.E_local.reshape(m, 4, 3, 8)
+        self.E_local = El
+        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, 4, 64)
+        self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
+        self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
+        self.free = ~qp.clamped
+        self.system = _ReducedSystem(qp)
 
-    def d2phi(t):
-        return b * q * (q - 1.0) * t ** (q - 2.0) if smooth else np.zeros_like(t)
+    def strain(self, x: np.ndarray) -> np.ndarray:
+        """``E x + f`` as a ``(3, ng)`` array."""
+        return (self.E @ x).reshape(3, self.ng) + self.f
 
-    def phi(t):
-        return a * t + b * t**q
+    def solve(
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        x0: np.ndarray,
+        tol: float = 1e-9,
+        max_iterations: int = 100,
+        step_fraction: float = 0.99,
+        t_shift: float = 0.01,
+    ) -> IPMResult:
+        """Minimize with ``φ_g(t) = a_g t + b_g t^q`` from the primal guess ``x0`` (any
+        point: the inequalities may be violated there). The cone variables start at
+        ``t = ||E x0 + f|| + t_shift``, the slacks at ``max(G x0 + h, 0) + t_shift``."""
+        qp, ng, m = self.qp, self.ng, self.n_cell
+        q = qp.q
+        smooth = q > 1.0
+        free = self.free
+        E, ET, G, GT = self.E, self.ET, self.G, self.GT
 
-    x = np.where(free, x0, 0.0)
-    e = (E @ x).reshape(ng, 3) + qp.f
-    s = np.empty((ng, 4))
-    s[:, 0] = np.linalg.norm(e, axis=1) + 1.0
-    s[:, 1:] = e
-    z = np.zeros((ng, 4))
-    scale_z = max(float(np.mean(dphi(s[:, 0]))), 1e-300)
-    z[:, 0] = np.maximum(dphi(s[:, 0]), 1e-3 * scale_z)
-    sl = np.maximum(G @ x + qp.h, 0.0) + 1.0
-    mu0 = float(np.mean(s[:, 0] * z[:, 0]))
-    y = mu0 / sl
-    nu = ng + m_lin
-    norm_c = 1.0 + float(np.abs(qp.c).max(initial=0.0))
-    norm_h = 1.0 + float(np.abs(qp.h).max(initial=0.0))
-    norm_a = 1.0 + float(np.abs(dphi(s[:, 0])).max(initial=0.0))
-    status = "MaxIterations"
-    history: list[float] = []
-    for it in range(1, max_iterations + 1):
-        t = s[:, 0]
-        r_x = qp.P @ x + qp.c - ET @ z[:, 1:].ravel() - GT @ y
-        r_x[~free] = 0.0
-        r_t = dphi(t) - z[:, 0]
-        r_l = sl - (G @ x + qp.h)
-        objective = float(0.5 * x @ (qp.P @ x) + qp.c @ x + phi(t).sum())
-        # Convergence is tested on the dual point with z0 = max(φ'(t), ||z1||): it meets
-        # the t-stationarity exactly wherever the cone allows. Without this, points going
-        # rigid (t -> 0) keep a residual φ'(t) − z0 ~ b t^(q−1) that Newton's linearization
-        # of t^(q−1), q − 1 = 0.01, reduces only slowly; the primal point is the same.
-        z_chk = z.copy()
-        z_chk[:, 0] = np.maximum(dphi(t), np.linalg.norm(z[:, 1:], axis=1))
-        # residuals relative to the terms they balance (as a conic solver measures them)
-        Px, Ez, Gy = qp.P @ x, ET @ z_chk[:, 1:].ravel(), GT @ y
-        Gx = G @ x
-        res = max(
-            _rel(r_x, 1.0, qp.c, Px, Ez, Gy),
-            _rel(dphi(t) - z_chk[:, 0], 1.0, z_chk[:, 0]),
-            _rel(r_l, 1.0, qp.h, Gx, sl),
-        )
-        gap_chk = float(np.vdot(s, z_chk) + sl @ y)
-        gap = float(np.vdot(s, z) + sl @ y)
-        if not (np.isfinite(res) and np.isfinite(gap)):
-            raise IPMFailure(f"non-finite residual at iteration {it}")
-        merit = max(res, gap_chk / max(1.0, abs(objective + qp.offset)))
-        history.append(merit)
-        if merit <= tol:
-            status = "Solved"
-            z = z_chk
-            break
-        if len(history) > 6 and merit <= _ALMOST and history[-6] <= 2.0 * merit:
-            status = "AlmostSolved"  # stalled at the limit of the arithmetic
-            z = z_chk
-            break
-        mu = gap / nu
-        if _DEBUG:
-            print(f"  it {it:3d} obj {objective:.10e} merit {merit:.1e} res {res:.1e} gapchk {gap_chk:.1e} rx {np.abs(r_x).max()/norm_c:.1e} rt {np.abs(r_t).max()/norm_a:.1e} rl {np.abs(r_l).max()/norm_h:.1e} gap {gap:.2e} minjdet_s {_jdet(s).min():.1e} minjdet_z {_jdet(z).min():.1e}")
-            k = int(np.argmax(np.abs(r_t)))
-            print(f"       worst rt at {k}: t {t[k]:.3e} a {a[k]:.3e} b {b[k]:.3e} z {z[k]} s {s[k]} dphi {dphi(t)[k]:.3e}")
-        nt = _NTScaling(s, z)
-        lam = nt.apply(z)
-        H = nt.inverse_square()
-        kappa = d2phi(t) + H[:, 0, 0]
-        S = H[:, 1:, 1:] - H[:, 1:, :1] * H[:, :1, 1:] / kappa[:, None, None]
-        D = y / sl
-        # reduced matrix, cell by cell
-        SE = np.matmul(S.reshape(n_cell, 4, 3, 3), qp.E_local).reshape(n_cell, 12, 8)
-        K_cell = np.matmul(E_local_T, SE)
-        K_cell += D[:n_cell, None, None] * qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
-        Dn = D[n_cell:]
-        K_node = Dn[:, None, None] * qp.G_node[:, :, None] * qp.G_node[:, None, :]
-        system.assemble_and_factor(K_cell, K_node)
+        def dphi(t):
+            return a + b * q * t ** (q - 1.0) if smooth else a + b
 
-        def direction(rc: np.ndarray, rc_l: np.ndarray):
-            u = nt.apply_inverse(_jordan_solve(lam, rc))
-            g_l = rc_l / sl
-            w_e = u[:, 1:] - H[:, 1:, 0] * ((u[:, 0] - r_t) / kappa)[:, None]
-            rhs = -r_x + ET @ w_e.ravel() + GT @ (g_l + D * r_l)
-            rhs[~free] = 0.0
-            dx = np.zeros_like(x)
-            for _ in range(1 + _REFINE):
-                dx = dx + system.solve(rhs)
+        def d2phi(t):
+            return b * q * (q - 1.0) * t ** (q - 2.0) if smooth else 0.0
+
+        def phi(t):
+            return a * t + b * t**q
+
+        x = np.where(free, x0, 0.0)
+        e = self.strain(x)
+        s = np.empty((4, ng))
+        s[0] = np.sqrt(_dot(e, e)) + t_shift
+        s[1:] = e
+        z = np.zeros((4, ng))
+        z[0] = dphi(s[0])
+        z[0] = np.maximum(z[0], 1e-3 * max(float(np.mean(z[0])), 1e-300))
+        sl = np.maximum(G @ x + qp.h, 0.0) + t_shift
+        y = float(np.mean(s[0] * z[0])) / sl
+        nu = ng + qp.h.size
+        status, history = "MaxIterations", []
+        for it in range(1, max_iterations + 1):
+            t = s[0]
+            r_x = qp.P @ x + qp.c - ET @ z[1:].ravel() - GT @ y
+            r_x[~free] = 0.0
+            r_t = dphi(t) - z[0]
+            r_l = sl - (G @ x + qp.h)
+            objective = float(0.5 * x @ (qp.P @ x) + qp.c @ x + phi(t).sum())
+            # Convergence is tested on the dual point with z0 = max(φ'(t), ||z1||): it
+            # meets the t-stationarity exactly wherever the cone allows. Points going rigid
+            # (t -> 0) otherwise keep a residual φ'(t) − z0 ~ b t^(q−1) that Newton's
+            # linearization of t^(q−1), q − 1 = 0.01, reduces only slowly; x is the same.
+            z_chk = z.copy()
+            z_chk[0] = np.maximum(dphi(t), np.sqrt(_dot(z[1:], z[1:])))
+            # residuals relative to the terms they balance (as a conic solver measures them)
+            res = max(
+                _rel(r_x, 1.0, qp.c, qp.P @ x, ET @ z_chk[1:].ravel(), GT @ y),
+                _rel(dphi(t) - z_chk[0], 1.0, z_chk[0]),
+                _rel(r_l, 1.0, qp.h, G @ x, sl),
+            )
+            gap_chk = float(np.vdot(s, z_chk) + sl @ y)
+            gap = float(np.vdot(s, z) + sl @ y)
+            if not (np.isfinite(res) and np.isfinite(gap)):
+                raise IPMFailure(f"non-finite residual at iteration {it}")
+            gap_rel = gap_chk / max(1.0, abs(objective + qp.offset))
+            merit = max(res, gap_rel)
+            history.append(merit)
+            if _DEBUG:
+                print(f"  it {it:3d} obj {objective:.10e} merit {merit:.1e} res {res:.1e} gap {gap:.1e}")
+            if merit <= tol:
+                status, z = "Solved", z_chk
+                break
+            if len(history) > 6 and merit <= _ALMOST and history[-6] <= 2.0 * merit:
+                status, z = "AlmostSolved", z_chk  # stalled at the limit of the arithmetic
+                break
+            mu = gap / nu
+            nt = _NTScaling(s, z)
+            lam = nt.apply(z)
+            # blocks of W⁻² = η⁻²(2 v vᵀ − J), v = J w̄, and S = η⁻² I + c w̄1 w̄1ᵀ
+            w, ieta2 = nt.w, 1.0 / nt.eta**2
+            kappa = d2phi(t) + ieta2 * (2.0 * w[0] ** 2 - 1.0)
+            H_e0 = -2.0 * ieta2 * w[0] * w[1:]  # (3, ng): W⁻²[1:, 0]
+            c_rank = 2.0 * ieta2 - (2.0 * ieta2 * w[0]) ** 2 / kappa
+            D = y / sl
+            # cell blocks Σ_g η⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ, plus the cell's div row
+            ie = ieta2.reshape(m, 4)
+            K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, 8, 8)
+            Ew = np.matmul(w[1:].T.reshape(m, 4, 1, 3), self.E_local).reshape(m, 4, 8)
+            K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
+            K_cell += D[:m, None, None] * self.GG_cell
+            self.system.factorize(K_cell, D[m:, None, None] * self.GG_node)
+
+            def direction(rc: np.ndarray, rc_l: np.ndarray):
+                u = nt.apply_inverse(_jordan_solve(lam, rc))
+                g_l = rc_l / sl
+                w_e = u[1:] - H_e0 * ((u[0] - r_t) / kappa)
+                rhs = -r_x + ET @ w_e.ravel() + GT @ (g_l + D * r_l)
+                rhs[~free] = 0.0
+                dx = self.system.solve(rhs)
                 if not np.all(np.isfinite(dx)):
                     raise IPMFailure(f"the reduced Newton system is singular at iteration {it}")
-                de = (E @ dx).reshape(ng, 3)
-                dt = (-r_t + u[:, 0] - _dot3(H[:, 0, 1:], de)) / kappa
-                ds = np.concatenate([dt[:, None], de], axis=1)
-                dz = u - np.matmul(H, ds[:, :, None])[:, :, 0]
+                de = (E @ dx).reshape(3, ng)
+                ds = np.empty_like(s)
+                ds[0] = (-r_t + u[0] - _dot(H_e0, de)) / kappa
+                ds[1:] = de
+                dz = u - nt.apply_inverse_square(ds)
                 dsl = G @ dx - r_l
                 dy = g_l - D * dsl
-                # residual of the momentum row of the unreduced Newton system: the other
-                # rows hold by construction, point by point
-                rhs = -(qp.P @ dx - ET @ dz[:, 1:].ravel() - GT @ dy + r_x)
-                rhs[~free] = 0.0
-            return dx, ds, dz, dsl, dy
+                return dx, ds, dz, dsl, dy
 
-        def step_length(ds, dz, dsl, dy):
-            return min(
-                float(np.min(_max_step_soc(s, ds), initial=np.inf)),
-                float(np.min(_max_step_soc(z, dz), initial=np.inf)),
-                _max_step_nonneg(sl, dsl),
-                _max_step_nonneg(y, dy),
-            )
+            def step_length(ds, dz, dsl, dy):
+                return min(_max_step_soc(s, ds), _max_step_soc(z, dz), _max_step_nonneg(sl, dsl), _max_step_nonneg(y, dy))
 
-        # predictor (affine scaling)
-        dx, ds, dz, dsl, dy = direction(-_jordan(lam, lam), -sl * y)
-        alpha = min(1.0, step_length(ds, dz, dsl, dy))
-        gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
-        sigma = min(1.0, max(0.0, gap_aff / gap)) ** 3
-        # corrector
-        rc = -_jordan(lam, lam) - _jordan(nt.apply_inverse(ds), nt.apply(dz))
-        rc[:, 0] += sigma * mu
-        rc_l = -sl * y - dsl * dy + sigma * mu
-        dx, ds, dz, dsl, dy = direction(rc, rc_l)
-        alpha = min(1.0, step_fraction * step_length(ds, dz, dsl, dy))
-        if _DEBUG:
-            print(f"       alpha {alpha:.3f} sigma {sigma:.2e}")
-        # rounding can put a point just outside a cone whose boundary it approaches:
-        # shorten the step until every cone variable is strictly inside
-        for _ in range(30):
-            s_new, z_new = s + alpha * ds, z + alpha * dz
-            if _strictly_inside(s_new) and _strictly_inside(z_new):
-                break
-            alpha *= 0.8
-        else:
-            raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}")
-        x = x + alpha * dx
-        s, z = s_new, z_new
-        sl = sl + alpha * dsl
-        y = y + alpha * dy
-        # t-stationarity restored where the dual cone allows it (z0 -> φ'(t), keeping at
-        # least half of z's distance to the cone's boundary): see the note on z_chk
-        if smooth and _RESTORE:
-            nz1 = np.linalg.norm(z[:, 1:], axis=1)
-            z0 = np.maximum(dphi(s[:, 0]), nz1 + 0.5 * (z[:, 0] - nz1))
-            safe = z0 - nz1 > 1e-8 * z0  # not where rounding would put z on the boundary
-            z[safe, 0] = z0[safe]
-    if status == "MaxIterations":
-        raise IPMFailure(f"no convergence in {max_iterations} iterations (residual {res:.1e}, gap {gap:.1e})")
-    return IPMResult(x=x, t=s[:, 0], z=z, y=y, iterations=it - 1, objective=objective, status=status)
+            # predictor (affine scaling), then Mehrotra's corrector
+            lamlam = _jordan(lam, lam)
+            dx, ds, dz, dsl, dy = direction(-lamlam, -sl * y)
+            alpha = min(1.0, step_length(ds, dz, dsl, dy))
+            gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
+            sigma = min(1.0, max(0.0, gap_aff / gap)) ** 3
+            if res > _BALANCE * gap_rel:
+                # the residual lags far behind the complementarity: re-centre rather than
+                # let μ run to zero ahead of feasibility
+                sigma = max(sigma, _SIGMA_MIN)
+            rc = -lamlam - _jordan(nt.apply_inverse(ds), nt.apply(dz))
+            rc[0] += sigma * mu
+            rc_l = -sl * y - dsl * dy + sigma * mu
+            dx, ds, dz, dsl, dy = direction(rc, rc_l)
+            alpha = min(1.0, step_fraction * step_length(ds, dz, dsl, dy))
+            # rounding can put a point just outside a cone whose boundary it approaches:
+            # shorten the step until every cone variable is strictly inside
+            for _ in range(30):
+                s_new, z_new = s + alpha * ds, z + alpha * dz
+                if _strictly_inside(s_new) and _strictly_inside(z_new):
+                    break
+                alpha *= 0.8
+            else:
+                if merit <= _ALMOST:
+                    status, z = "AlmostSolved", z_chk
+                    break
+                raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}")
+            x = x + alpha * dx
+            s, z = s_new, z_new
+            sl = sl + alpha * dsl
+            y = y + alpha * dy
+            if smooth:
+                # t-stationarity restored where the dual cone allows it (z0 -> φ'(t),
+                # keeping half of z's distance to the boundary; see the note on z_chk)
+                nz1 = np.sqrt(_dot(z[1:], z[1:]))
+                z0 = np.maximum(dphi(s[0]), nz1 + 0.5 * (z[0] - nz1))
+                safe = z0 - nz1 > 1e-8 * z0  # not where rounding would put z on the boundary
+                z[0, safe] = z0[safe]
+        if status == "MaxIterations":
+            raise IPMFailure(f"no convergence in {max_iterations} iterations (residual {res:.1e}, gap {gap:.1e})")
+        return IPMResult(x=x, t=s[0].copy(), z=np.ascontiguousarray(z.T), y=y, iterations=it - 1, objective=objective, status=status)
