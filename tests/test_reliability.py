@@ -116,15 +116,19 @@ def test_not_converged_exits_3_writes_results_and_says_what_to_try(tmp_path, cap
 
 
 class NaNOnCall:
-    """Replaces VelocityStep.solve: call number ``bad`` (1-based, all threads together)
-    returns its solution with a NaN in U; the U of every call is kept."""
+    """Replaces VelocityStep.solve: call number ``bad`` (1-based) among the calls with
+    exponent ``q`` (any when None) returns its solution with a NaN in U; the U of every
+    counted call is kept. The starts run in worker processes, each with its own count:
+    ``q`` picks the start (the continuation begins at q = 2, the direct start at 1.01)."""
 
-    def __init__(self, monkeypatch, bad: int):
+    def __init__(self, monkeypatch, bad: int, q: float | None = None):
         self.bad, self.calls, self.lock = bad, [], threading.Lock()
         original = velocity_module.VelocityStep.solve
 
-        def solve(step, beta, tangent):
-            sol = original(step, beta, tangent)
+        def solve(step, beta, tangent, **kwargs):
+            sol = original(step, beta, tangent, **kwargs)
+            if q is not None and step.q != q:
+                return sol
             with self.lock:
                 self.calls.append(sol.U.copy())
                 n = len(self.calls)
@@ -172,20 +176,20 @@ def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkey
     """Two starts in parallel, one hits a NaN: the other one's answer is written, the
     failure is reported on stderr and in summary.json, and no output holds a NaN."""
     out = tmp_path / "out"
-    NaNOnCall(monkeypatch, bad=3)
+    NaNOnCall(monkeypatch, bad=3, q=2.0)
     assert main(["run", str(write_toml(tmp_path, FRACTURE)), "--out", str(out), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "percussion: warning: start '" in err and "NaN or inf in the velocity U+ at" not in err
     s = read_summary(out)
     failed = [st for st in s["starts"] if "failed" in st]
     assert len(failed) == 1 and "NaN or inf in the velocity U+" in failed[0]["failed"]
-    assert s["start"] != failed[0]["name"]
+    assert failed[0]["name"] == "continuation" and s["start"] == "direct"
     mesh = meshio.read(out / "result.vtu")
     assert all(np.all(np.isfinite(v)) for v in mesh.point_data.values())
 
 
 def test_conic_solver_failure_exits_4(tmp_path, capsys, monkeypatch):
-    def broken(step, beta, tangent):
+    def broken(step, beta, tangent, **kwargs):
         raise SolverFailure(f"velocity step (q = {step.q}): conic solver ended with status NumericalError")
 
     monkeypatch.setattr(velocity_module.VelocityStep, "solve", broken)

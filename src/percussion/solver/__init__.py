@@ -7,18 +7,25 @@ one run of :func:`run_continuation`:
   material's ``q``, each stage warm-started from the previous one;
 * ``"direct"`` — straight at the material's ``q`` from ``U = U-``, ``β = β-``.
 
-The start with the lowest ``J`` is the answer; every start's ``J`` is reported.
+The start with the lowest ``J`` is the answer; every start's ``J`` is reported. Several
+starts run in parallel worker processes (the solver is numpy-bound Python: threads would
+share one interpreter lock); the parent process writes the checkpoint and the progress.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import multiprocessing
 import os
+import queue as queue_module
+import signal
 import threading
-from concurrent.futures import ThreadPoolExecutor
+import traceback
 from dataclasses import asdict, replace
 from typing import Callable
+
+from threadpoolctl import threadpool_limits
 
 from ..discrete import DiscreteProblem
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
@@ -64,9 +71,10 @@ def solve_problem(
     ones, and the failure message of each start that broke down (the run fails only when
     every start does).
 
-    The starts are independent and run in parallel threads (``workers``, default: one
-    per start up to the number of CPUs; the conic solver releases the GIL). Each start
-    is deterministic, so the result does not depend on the scheduling.
+    The starts are independent and run in parallel processes (``workers``, default: one
+    per start up to the number of CPUs; ``workers = 1`` runs them one after the other in
+    this process). Each start is deterministic, so the result does not depend on the
+    scheduling.
 
     A checkpoint written to ``checkpoint_path`` after each outer iteration holds the
     starts in progress and the finished ones. Restarting from it with the same scenario
@@ -103,7 +111,6 @@ def solve_problem(
             plan[name] = replace(initial_state(problem, options), q_path=_start_path(name, q_path))
 
     lock = threading.Lock()
-    stop = threading.Event()
     failures: dict[str, str] = {}
     published = {name: copy.deepcopy(st) for name, st in plan.items()}
 
@@ -112,45 +119,31 @@ def solve_problem(
             done = {k: asdict(v) for k, v in finished.items()}
             save_checkpoint(checkpoint_path, Checkpoint(dict(published), done, scenario_dict, fingerprint))
 
-    def work(name: str) -> None:
-        def on_iteration(st: SolverState) -> None:
-            with lock:
-                published[name] = copy.deepcopy(st)
-                save()
-            if stop.is_set():
-                raise _Stopped
-
-        def report(record: dict) -> None:
-            if progress is not None:
-                with lock:
-                    progress({"start": name, **record})
-
-        try:
-            out = run_continuation(problem, options, plan[name], name=name, on_iteration=on_iteration, progress=report)
-        except SolverFailure as exc:  # the other starts go on; the checkpoint keeps this one's last state
-            with lock:
-                failures[name] = str(exc)
-            return
+    def handle(kind: str, name: str, payload) -> None:
+        """One event of a start, in this process: a new state, a progress record, its end."""
         with lock:
-            finished[name] = out
-            published.pop(name, None)
-            save()
+            if kind == "state":
+                published[name] = payload
+                save()
+            elif kind == "progress":
+                if progress is not None:
+                    progress({"start": name, **payload})
+            elif kind == "done":
+                finished[name] = payload
+                published.pop(name, None)
+                save()
+            elif kind == "failed":  # the other starts go on; the checkpoint keeps its last state
+                failures[name] = payload
+            else:
+                raise RuntimeError(f"start '{name}' crashed:\n{payload}")
 
     todo = [n for n in names if n in plan]
     workers = workers or min(len(todo), os.cpu_count() or 1) or 1
     if workers == 1 or len(todo) <= 1:
         for name in todo:
-            work(name)
+            _run_start(name, problem, options, plan[name], lambda *event: handle(*event))
     else:
-        pool = ThreadPoolExecutor(max_workers=workers)
-        try:
-            for future in [pool.submit(work, name) for name in todo]:
-                future.result()
-        except BaseException:  # Ctrl-C or a defect: stop the other starts at their next iteration
-            stop.set()
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-        pool.shutdown()
+        _run_in_processes(todo, problem, options, plan, handle)
     outputs = [finished[n] for n in names if n in finished]
     if not outputs:
         raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
@@ -158,8 +151,73 @@ def solve_problem(
     return best, outputs, failures
 
 
-class _Stopped(Exception):
-    """Raised in a worker thread to stop its start when the run is interrupted."""
+def _run_start(name: str, problem, options, state: SolverState, emit) -> None:
+    """Run one start, reporting through ``emit(kind, name, payload)``. BLAS runs on one
+    thread: its products are small, and the result must not depend on the number of
+    cores (a threaded BLAS sums in another order)."""
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            out = run_continuation(
+                problem,
+                options,
+                state,
+                name=name,
+                on_iteration=lambda st: emit("state", name, copy.deepcopy(st)),
+                progress=lambda record: emit("progress", name, record),
+            )
+    except SolverFailure as exc:
+        emit("failed", name, str(exc))
+        return
+    emit("done", name, out)
+
+
+def _worker(name: str, problem, options, state: SolverState, events) -> None:
+    """Body of a worker process: one start, its events sent to the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    parent = os.getppid()
+
+    def emit(kind, name, payload):
+        if os.getppid() != parent:  # the parent is gone (killed): nobody to report to
+            os._exit(1)
+        events.put((kind, name, payload))
+
+    try:
+        _run_start(name, problem, options, state, emit)
+    except BaseException:  # a defect: its traceback goes to the parent
+        events.put(("error", name, traceback.format_exc()))
+
+
+def _run_in_processes(todo, problem, options, plan, handle) -> None:
+    """One worker process per start; this process handles their events until all end.
+    On Ctrl-C (or any exception here) the workers are terminated: the checkpoint holds
+    the last state each one reported."""
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    events = ctx.Queue()
+    procs = {name: ctx.Process(target=_worker, args=(name, problem, options, plan[name], events), daemon=True) for name in todo}
+    for proc in procs.values():
+        proc.start()
+    pending = set(todo)
+    try:
+        while pending:
+            try:
+                kind, name, payload = events.get(timeout=0.2)
+            except queue_module.Empty:
+                for name in list(pending):
+                    code = procs[name].exitcode
+                    if code not in (None, 0):  # died without a word (killed, out of memory)
+                        pending.discard(name)
+                        handle("failed", name, f"start '{name}': its worker process ended with exit code {code}")
+                continue
+            if kind in ("done", "failed", "error"):
+                pending.discard(name)
+            handle(kind, name, payload)
+    finally:
+        for proc in procs.values():
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
+        events.close()
 
 
 def _continue_from(restart: Checkpoint, q_path: tuple[float, ...]) -> SolverState:

@@ -42,6 +42,8 @@ import scipy.sparse as sp
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult"]
 
 _DEBUG = bool(os.environ.get("PERCUSSION_IPM_DEBUG"))
+_REFINE = int(os.environ.get("IPM_REFINE", "1"))
+_RIGID = 1e-11  # scaled strain-rate norm below which a point counts as rigid
 _ALMOST = 1e-6  # accepted when the iteration stalls (cf. Clarabel's reduced tolerances)
 _BALANCE = 100.0  # re-centre when the residual exceeds the relative gap this much ...
 _SIGMA_MIN = 0.1  # ... with at least this centring parameter
@@ -327,31 +329,35 @@ class ConeQPSolver:
         sl = np.maximum(G @ x + qp.h, 0.0) + t_shift
         y = float(np.mean(s[0] * z[0])) / sl
         nu = ng + qp.h.size
-        status, history = "MaxIterations", []
+        status, history, best = "MaxIterations", [], None
         for it in range(1, max_iterations + 1):
             t = s[0]
-            r_x = qp.P @ x + qp.c - ET @ z[1:].ravel() - GT @ y
+            Px, Gx, Gy = qp.P @ x, G @ x, GT @ y
+            r_x = Px + qp.c - ET @ z[1:].ravel() - Gy
             r_x[~free] = 0.0
             r_t = dphi(t) - z[0]
-            r_l = sl - (G @ x + qp.h)
-            objective = float(0.5 * x @ (qp.P @ x) + qp.c @ x + phi(t).sum())
+            r_l = sl - (Gx + qp.h)
+            objective = float(0.5 * x @ Px + qp.c @ x + phi(t).sum())
             # Convergence is tested on the dual point with z0 = max(φ'(t), ||z1||): it
-            # meets the t-stationarity exactly wherever the cone allows. Points going rigid
-            # (t -> 0) otherwise keep a residual φ'(t) − z0 ~ b t^(q−1) that Newton's
-            # linearization of t^(q−1), q − 1 = 0.01, reduces only slowly; x is the same.
+            # meets the t-stationarity exactly wherever the cone allows. At a point going
+            # rigid (t -> 0) the exact condition is ||z1|| ≤ φ'(0+) = a (q > 1), but along
+            # the way φ'(t) − a = q b t^(q−1) ≈ 0.8 q b even at t = 1e-12 for q = 1.01:
+            # it cannot be met in floating point. Points with t ≤ RIGID (in units of the
+            # strain-rate scale) count as rigid, as in the KKT check of the solution.
             z_chk = z.copy()
             z_chk[0] = np.maximum(dphi(t), np.sqrt(_dot(z[1:], z[1:])))
+            r_t_chk = np.where(t > _RIGID, dphi(t) - z_chk[0], 0.0)
             # residuals relative to the terms they balance (as a conic solver measures them)
             res = max(
-                _rel(r_x, 1.0, qp.c, qp.P @ x, ET @ z_chk[1:].ravel(), GT @ y),
-                _rel(dphi(t) - z_chk[0], 1.0, z_chk[0]),
-                _rel(r_l, 1.0, qp.h, G @ x, sl),
+                _rel(r_x, 1.0, qp.c, Px, ET @ z_chk[1:].ravel(), Gy),
+                _rel(r_t_chk, 1.0, z_chk[0]),
+                _rel(r_l, 1.0, qp.h, Gx, sl),
             )
             gap_chk = float(np.vdot(s, z_chk) + sl @ y)
             gap = float(np.vdot(s, z) + sl @ y)
             if not (np.isfinite(res) and np.isfinite(gap)):
                 raise IPMFailure(f"non-finite residual at iteration {it}")
-            gap_rel = gap_chk / max(1.0, abs(objective + qp.offset))
+            gap_rel = gap_chk / max(1.0, abs(objective))
             merit = max(res, gap_rel)
             history.append(merit)
             if _DEBUG:
@@ -359,8 +365,12 @@ class ConeQPSolver:
             if merit <= tol:
                 status, z = "Solved", z_chk
                 break
+            if best is None or merit < best[0]:
+                best = (merit, x, s[0].copy(), z_chk, y, objective, it)
             if len(history) > 6 and merit <= _ALMOST and history[-6] <= 2.0 * merit:
-                status, z = "AlmostSolved", z_chk  # stalled at the limit of the arithmetic
+                status = "AlmostSolved"  # stalled at the limit of the arithmetic: the best iterate
+                _, x, t_best, z, y, objective, it = best
+                s[0] = t_best
                 break
             mu = gap / nu
             nt = _NTScaling(s, z)
@@ -379,30 +389,50 @@ class ConeQPSolver:
             K_cell += D[:m, None, None] * self.GG_cell
             self.system.factorize(K_cell, D[m:, None, None] * self.GG_node)
 
-            def direction(rc: np.ndarray, rc_l: np.ndarray):
-                u = nt.apply_inverse(_jordan_solve(lam, rc))
-                g_l = rc_l / sl
-                w_e = u[1:] - H_e0 * ((u[0] - r_t) / kappa)
-                rhs = -r_x + ET @ w_e.ravel() + GT @ (g_l + D * r_l)
+            def newton(R1, R2, R3, R4, R5):
+                """The Newton system, rows: momentum ``PΔx − EᵀΔz1 − GᵀΔy = R1``; t
+                ``φ''Δt − Δz0 = R2``; cones ``WΔz + W⁻¹Δs = R3``; slacks ``Δs_l − GΔx = R4``;
+                complementarity ``yΔs_l + s_lΔy = R5`` — reduced to ``K Δx = rhs``."""
+                u = nt.apply_inverse(R3)
+                w_e = u[1:] - H_e0 * ((u[0] + R2) / kappa)
+                rhs = R1 + ET @ w_e.ravel() + GT @ (R5 / sl - D * R4)
                 rhs[~free] = 0.0
                 dx = self.system.solve(rhs)
                 if not np.all(np.isfinite(dx)):
                     raise IPMFailure(f"the reduced Newton system is singular at iteration {it}")
                 de = (E @ dx).reshape(3, ng)
                 ds = np.empty_like(s)
-                ds[0] = (-r_t + u[0] - _dot(H_e0, de)) / kappa
+                ds[0] = (R2 + u[0] - _dot(H_e0, de)) / kappa
                 ds[1:] = de
                 dz = u - nt.apply_inverse_square(ds)
-                dsl = G @ dx - r_l
-                dy = g_l - D * dsl
+                dsl = G @ dx + R4
+                dy = R5 / sl - D * dsl
                 return dx, ds, dz, dsl, dy
+
+            def residuals(R, d):
+                dx, ds, dz, dsl, dy = d
+                r1 = R[0] - (qp.P @ dx - ET @ dz[1:].ravel() - GT @ dy)
+                r1[~free] = 0.0
+                r2 = R[1] - (d2phi(t) * ds[0] - dz[0])
+                r3 = R[2] - (nt.apply(dz) + nt.apply_inverse(ds))
+                r4 = R[3] - (dsl - G @ dx)
+                r5 = R[4] - (y * dsl + sl * dy)
+                return r1, r2, r3, r4, r5
+
+            def direction(rc: np.ndarray, rc_l: np.ndarray, refine: int):
+                R = (-r_x, -r_t, _jordan_solve(lam, rc), -r_l, rc_l)
+                d = newton(*R)
+                for _ in range(refine):  # iterative refinement on the unreduced system
+                    c = newton(*residuals(R, d))
+                    d = tuple(a + b for a, b in zip(d, c))
+                return d
 
             def step_length(ds, dz, dsl, dy):
                 return min(_max_step_soc(s, ds), _max_step_soc(z, dz), _max_step_nonneg(sl, dsl), _max_step_nonneg(y, dy))
 
             # predictor (affine scaling), then Mehrotra's corrector
             lamlam = _jordan(lam, lam)
-            dx, ds, dz, dsl, dy = direction(-lamlam, -sl * y)
+            dx, ds, dz, dsl, dy = direction(-lamlam, -sl * y, 0)
             alpha = min(1.0, step_length(ds, dz, dsl, dy))
             gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
             sigma = min(1.0, max(0.0, gap_aff / gap)) ** 3
@@ -413,7 +443,7 @@ class ConeQPSolver:
             rc = -lamlam - _jordan(nt.apply_inverse(ds), nt.apply(dz))
             rc[0] += sigma * mu
             rc_l = -sl * y - dsl * dy + sigma * mu
-            dx, ds, dz, dsl, dy = direction(rc, rc_l)
+            dx, ds, dz, dsl, dy = direction(rc, rc_l, _REFINE)
             alpha = min(1.0, step_fraction * step_length(ds, dz, dsl, dy))
             # rounding can put a point just outside a cone whose boundary it approaches:
             # shorten the step until every cone variable is strictly inside
@@ -423,10 +453,14 @@ class ConeQPSolver:
                     break
                 alpha *= 0.8
             else:
-                if merit <= _ALMOST:
-                    status, z = "AlmostSolved", z_chk
+                if best[0] <= _ALMOST:
+                    status = "AlmostSolved"
+                    _, x, t_best, z, y, objective, it = best
+                    s[0] = t_best
                     break
                 raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}")
+            if _DEBUG:
+                print(f"      alpha {alpha:.2e} sigma {sigma:.2e}")
             x = x + alpha * dx
             s, z = s_new, z_new
             sl = sl + alpha * dsl

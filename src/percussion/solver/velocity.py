@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from .. import operators as op
 from ..discrete import DiscreteProblem
-from .interior_point import ConeQP, IPMFailure, solve_cone_qp
+from .interior_point import ConeQP, ConeQPSolver, IPMFailure
 
 __all__ = ["VelocityStep", "VelocitySolution", "SolverFailure"]
 
@@ -78,6 +78,7 @@ class VelocityStep:
         self.tol = tol
         self.method = method
         self.qp = self._cone_qp()
+        self._ipm: ConeQPSolver | None = None
         self._clarabel_ready = False
 
     def _cone_qp(self) -> ConeQP:
@@ -209,14 +210,16 @@ class VelocityStep:
     def solve_structured(self, beta, tangent, U_guess=None) -> VelocitySolution:
         a, b = self.point_costs(beta, tangent)
         U0 = self.problem.U_before if U_guess is None else U_guess
-        res = solve_cone_qp(self.qp, a, b, U0 / self.V, tol=self.tol)
+        if self._ipm is None:
+            self._ipm = ConeQPSolver(self.qp)
+        res = self._ipm.solve(a, b, U0 / self.V, tol=self.tol)
         if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
             raise IPMFailure("non-finite solution")
         p = self.problem
         U = self.V * res.x
         U[p.clamped_dofs] = 0.0
         m = p.mesh.n_cells
-        return self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, "Solved (interior-point)")
+        return self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, f"{res.status} (interior-point)")
 
     def _solution(self, U, z_div, z_con, z_soc, iterations, status) -> VelocitySolution:
         """Multipliers in physical units from the scaled duals."""
