@@ -67,6 +67,7 @@ def options_from(scenario: Scenario) -> ContinuationOptions:
         tolerance=s.tolerance,
         max_iterations=s.max_iterations,
         kkt_tolerance=s.kkt_tolerance,
+        velocity_solver=s.velocity_solver,
     )
 
 

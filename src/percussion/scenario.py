@@ -147,6 +147,7 @@ class Before:
 
 
 STARTS = ("continuation", "direct")
+VELOCITY_SOLVERS = ("interior-point", "clarabel")
 
 
 @dataclass(frozen=True)
@@ -155,13 +156,16 @@ class SolverSettings:
     between outer iterations at which a stage stops; ``kkt_tolerance``: the KKT residual
     the final stage must reach to be called converged; ``max_iterations``: outer
     iterations of the final stage; ``starts``: the solver's starting paths
-    (``continuation`` along ``q_path``, ``direct`` at the final ``q``), the lowest ``J`` wins."""
+    (``continuation`` along ``q_path``, ``direct`` at the final ``q``), the lowest ``J`` wins;
+    ``velocity_solver``: the solver of each velocity step, ``interior-point`` (the
+    structured method, Clarabel when it fails) or ``clarabel`` (the general conic solver)."""
 
     q_path: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
     tolerance: float = 1e-6
     kkt_tolerance: float = 1e-4
     max_iterations: int = 60
     starts: tuple[str, ...] = STARTS
+    velocity_solver: str = "interior-point"
 
 
 @dataclass(frozen=True)
@@ -365,6 +369,17 @@ def _floats(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
     return tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
 
 
+def _velocity_solver(ctx: _Context, path: str, value: Any) -> str:
+    name = _string(ctx, path, value)
+    if name not in VELOCITY_SOLVERS:
+        raise ctx.error(
+            path,
+            f"{path} = {_show(name)} is not a known velocity solver: they are "
+            f"{', '.join(map(repr, VELOCITY_SOLVERS))}",
+        )
+    return name
+
+
 def _starts(ctx: _Context, path: str, value: Any) -> tuple[str, ...]:
     if not isinstance(value, (list, tuple)) or not value:
         raise _wrong_type(ctx, path, value, f"a non-empty array of start names ({', '.join(map(repr, STARTS))})")
@@ -478,6 +493,7 @@ _SECTIONS: dict[str, _Section] = {
             "kkt_tolerance": _Key(_float, rule=_POSITIVE),
             "max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
             "starts": _Key(_starts),
+            "velocity_solver": _Key(_velocity_solver),
         },
     ),
 }

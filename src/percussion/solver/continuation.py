@@ -44,6 +44,7 @@ class ContinuationOptions:
     floor_start: float = 1e-2  # tangent floor, in units of V/h̄
     floor_min: float = 1e-10
     floor_factor: float = 0.1
+    velocity_solver: str = "interior-point"  # or "clarabel" (see VelocityStep)
 
 
 @dataclass
@@ -106,7 +107,7 @@ def run_continuation(
         q = state.q
         tol = options.tolerance if final else max(options.tolerance, options.stage_tolerance)
         limit = options.max_iterations if final else options.stage_max_iterations
-        step = VelocityStep(problem, q)
+        step = VelocityStep(problem, q, method=options.velocity_solver)
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)

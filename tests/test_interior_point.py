@@ -1,0 +1,163 @@
+"""The structured interior-point method of the velocity step, against independent answers:
+the second-order-cone algebra by hand, and every velocity step against Clarabel (a
+general conic solver given the same problem with power cones)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import BLOCK, SMALL_BAR, make
+from percussion import solve
+from percussion.discrete import discretize
+from percussion.functional import strain_rate_norm
+from percussion.solver import velocity as velocity_module
+from percussion.solver.interior_point import (
+    IPMFailure,
+    _jdet,
+    _jordan,
+    _jordan_solve,
+    _max_step_soc,
+    _NTScaling,
+)
+from percussion.solver.velocity import VelocityStep
+
+
+def interior(rng, n):
+    """``n`` random points strictly inside the 4-dimensional second-order cone, as (4, n)."""
+    v = rng.normal(size=(3, n))
+    t = np.linalg.norm(v, axis=0) * (1.0 + rng.uniform(0.01, 2.0, size=n))
+    return np.vstack([t, v])
+
+
+def test_nesterov_todd_scaling_maps_z_and_s_to_the_same_point():
+    rng = np.random.default_rng(0)
+    s, z = interior(rng, 50), interior(rng, 50)
+    nt = _NTScaling(s, z)
+    lam = nt.apply(z)
+    np.testing.assert_allclose(lam, nt.apply_inverse(s), rtol=1e-12, atol=1e-12)  # W z = W⁻¹ s
+    v = rng.normal(size=(4, 50))
+    np.testing.assert_allclose(nt.apply(nt.apply_inverse(v)), v, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(nt.apply_inverse_square(v), nt.apply_inverse(nt.apply_inverse(v)), rtol=1e-11, atol=1e-11)
+    # W⁻² as a matrix: η⁻²(2 v vᵀ − J), v = J w̄; symmetric positive definite
+    J = np.diag([1.0, -1.0, -1.0, -1.0])
+    Hv = nt.apply_inverse_square(v)
+    for g in range(5):
+        Jw = J @ nt.w[:, g]
+        H = (2 * np.outer(Jw, Jw) - J) / nt.eta[g] ** 2
+        np.testing.assert_allclose(H @ v[:, g], Hv[:, g], rtol=1e-10, atol=1e-12)
+        assert np.all(np.linalg.eigvalsh(H) > 0)
+
+
+def test_jordan_product_and_its_inverse():
+    u = np.array([[3.0], [1.0], [-2.0], [0.5]])
+    v = np.array([[2.0], [0.0], [1.0], [1.0]])
+    # u∘v = (u·v, u0 v1 + v0 u1) by hand
+    np.testing.assert_allclose(_jordan(u, v)[:, 0], [3 * 2 + 0 - 2 + 0.5, 3 * 0 + 2 * 1, 3 * 1 + 2 * -2, 3 * 1 + 2 * 0.5])
+    rng = np.random.default_rng(1)
+    lam, r = interior(rng, 20), rng.normal(size=(4, 20))
+    np.testing.assert_allclose(_jordan(lam, _jordan_solve(lam, r)), r, rtol=1e-10, atol=1e-12)
+    assert _jdet(np.array([[5.0], [3.0], [4.0], [0.0]]))[0] == 0.0  # on the boundary
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 10_000))
+def test_max_step_lands_on_the_cone_boundary(seed):
+    rng = np.random.default_rng(seed)
+    s, ds = interior(rng, 1), rng.normal(size=(4, 1)) * 3
+    alpha = _max_step_soc(s, ds)
+    if np.isinf(alpha):  # the whole ray stays inside
+        for a in (1.0, 10.0, 1e3):
+            p = s + a * ds
+            assert p[0, 0] >= np.linalg.norm(p[1:, 0]) - 1e-9 * a
+        return
+    p = s + alpha * ds
+    assert p[0, 0] == pytest.approx(np.linalg.norm(p[1:, 0]), abs=1e-9 * (1 + abs(p[0, 0])))
+    inside = s + 0.999 * alpha * ds
+    assert inside[0, 0] > np.linalg.norm(inside[1:, 0])
+
+
+def surrogate(step, U, beta, tangent):
+    """The convexified objective of the velocity step (scaled), evaluated independently."""
+    x = U / step.V
+    a, b = step.point_costs(beta, tangent)
+    e = (step.qp.E @ x).reshape(-1, 3) + step.qp.f
+    t = np.linalg.norm(e, axis=1)
+    return 0.5 * x @ (step.qp.P @ x) + step.qp.c @ x + (a * t + b * t**step.q).sum()
+
+
+SLAB = make(
+    BLOCK,
+    material={"mu": 50.0, "lambda": 10.0, "q": 1.01, "w": 10.0},
+    obstacles=[],
+    clamped=[{"segment": [[0.0, 0.0], [0.0, 50.0]]}, {"segment": [[100.0, 0.0], [100.0, 50.0]]}],
+    mesh={"nx": 10, "ny": 4},
+    percussions=[{"segment": [[40.0, 50.0], [60.0, 50.0]], "impulse": [0.0, -500.0]}],
+    before={"velocity": [0.0, 0.0]},
+    solver={"q_path": [2.0, 1.01]},
+)
+
+
+@pytest.mark.parametrize(
+    "scenario, q, floor",
+    [
+        (make(SMALL_BAR), 1.01, 1e-2),  # obstacles, fracture ahead, tangent floor high
+        (make(SMALL_BAR), 1.01, 1e-10),  # the smallest floor: large tangent slopes
+        (make(SMALL_BAR), 2.0, 1e-4),  # the first stage of the continuation
+        (make(SMALL_BAR, material={"lambda": 0.0, "q": 1.0}, solver={"q_path": [1.0]}), 1.0, 1e-2),  # the convex sub-problem
+        (SLAB, 1.01, 1e-6),  # clamps and an external percussion, at rest before
+    ],
+)
+def test_velocity_step_matches_clarabel(scenario, q, floor):
+    """Same convex program, two solvers: the objectives agree to 1e-9 relative (ours is
+    never worse by more), the constraints hold, and the multipliers give the same forces."""
+    p = discretize(scenario)
+    step = VelocityStep(p, q)
+    es = p.velocity_scale() / p.mesh.h
+    rng = np.random.default_rng(3)
+    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
+    tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * es)
+    ours = step.solve_structured(beta, tangent)
+    ref = step.solve_clarabel(beta, tangent)
+    assert ours.status.startswith(("Solved", "AlmostSolved")) and "interior-point" in ours.status
+    f_ours, f_ref = surrogate(step, ours.U, beta, tangent), surrogate(step, ref.U, beta, tangent)
+    assert f_ours <= f_ref + 1e-9 * max(1.0, abs(f_ref))
+    assert f_ours == pytest.approx(f_ref, rel=1e-8, abs=1e-9)
+    V = p.velocity_scale()
+    div = p.mean_divergence @ (ours.U + p.U_before)
+    assert div.min() >= -1e-8 * V / p.mesh.h
+    assert (p.contact_operator @ ours.U).max(initial=0.0) <= 1e-8 * V
+    assert np.all(ours.U[p.clamped_dofs] == 0.0)
+    assert ours.pressure.min() >= 0 and ours.contact_reaction.min(initial=0.0) >= 0
+    # the net contact reaction agrees, on the scale of the body's momentum
+    momentum = p.material.rho * p.area * V
+    assert ours.contact_reaction.sum() == pytest.approx(ref.contact_reaction.sum(), abs=1e-6 * momentum)
+
+
+def test_a_failing_interior_point_falls_back_to_clarabel(monkeypatch):
+    def fail(self, *args, **kwargs):
+        raise IPMFailure("forced")
+
+    monkeypatch.setattr(velocity_module.VelocityStep, "solve_structured", fail)
+    r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"]}))
+    assert r.converged
+    plain = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
+    assert r.objective == plain.objective  # every step went to Clarabel
+
+
+def test_both_velocity_solvers_reach_the_same_collision():
+    """The whole solve (small bar, fracture) with each velocity solver: same pieces, J
+    within 1e-5 (the non-convex path amplifies each step's last digits)."""
+    ours = solve(make(SMALL_BAR, solver={"starts": ["direct"]}))
+    ref = solve(make(SMALL_BAR, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
+    assert ours.converged and ref.converged
+    assert ours.objective == pytest.approx(ref.objective, rel=1e-5)
+    np.testing.assert_allclose(ours.beta_plus, ref.beta_plus, atol=1e-3)
+    np.testing.assert_allclose(ours.U_plus, ref.U_plus, atol=1e-3 * 12500.0)
+
+
+def test_an_unknown_velocity_solver_is_refused_by_name():
+    from percussion.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"solver.velocity_solver = 'ipopt' is not a known velocity solver.*'clarabel'"):
+        make(SMALL_BAR, solver={"velocity_solver": "ipopt"})
