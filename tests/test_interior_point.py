@@ -159,5 +159,5 @@ def test_both_velocity_solvers_reach_the_same_collision():
 def test_an_unknown_velocity_solver_is_refused_by_name():
     from percussion.scenario import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"solver.velocity_solver = 'ipopt' is not a known velocity solver.*'clarabel'"):
+    with pytest.raises(ScenarioError, match=r'solver.velocity_solver = "ipopt" is not a known velocity solver.*clarabel'):
         make(SMALL_BAR, solver={"velocity_solver": "ipopt"})
