@@ -6,7 +6,7 @@ For each mesh size h̄ it prints: elements, unknowns, Gauss points, wall time an
 iterations of the solve, conic (interior-point) iterations, the time of one
 factorization and one back-substitution of the SPD velocity matrix of SPEC §3
 (``ρM + λsMΓ + r_a BᵀWB + r_b DᵀD + r_c CᵀC``, sparse Cholesky from cholespy when
-installed, else SciPy's SuperLU), and the solve time as a multiple of
+the same LDLᵀ as the solver's, qdldl), and the solve time as a multiple of
 (factorization + back-substitution).
 """
 
@@ -39,41 +39,42 @@ def velocity_matrix(problem) -> sp.csc_matrix:
 
 
 def time_factorization(A: sp.csc_matrix, repeat: int = 3) -> tuple[float, float, str]:
+    """One factorization (symbolic analysis included) and one back-substitution of ``A``
+    with qdldl, the sparse LDLᵀ the solver uses; best of ``repeat``."""
+    import qdldl
+
     b = np.ones(A.shape[0])
-    try:
-        from cholespy import CholeskySolverD, MatrixType
-
-        Acoo = A.tocoo()
-        rows, cols, vals = Acoo.row.astype(np.int32), Acoo.col.astype(np.int32), Acoo.data
-
-        def factor():
-            return CholeskySolverD(A.shape[0], rows, cols, vals, MatrixType.COO)
-
-        def solve(f):
-            x = np.zeros_like(b)
-            f.solve(b, x)
-            return x
-
-        name = "cholespy (CHOLMOD)"
-    except ImportError:
-        import scipy.sparse.linalg as spla
-
-        def factor():
-            return spla.splu(A)
-
-        def solve(f):
-            return f.solve(b)
-
-        name = "scipy SuperLU"
+    upper = sp.triu(A, format="csc")
     tf, ts = [], []
     for _ in range(repeat):
         t = time.perf_counter()
-        f = factor()
+        f = qdldl.Solver(upper, upper=True)
         tf.append(time.perf_counter() - t)
         t = time.perf_counter()
-        solve(f)
+        f.solve(b)
         ts.append(time.perf_counter() - t)
-    return min(tf), min(ts), name
+    return min(tf), min(ts), "qdldl (LDLᵀ, AMD)"
+
+
+def time_cholespy(A: sp.csc_matrix, repeat: int = 3) -> tuple[float, float] | None:
+    """The same with cholespy (CHOLMOD), when installed: a second opinion on the floor."""
+    try:
+        from cholespy import CholeskySolverD, MatrixType
+    except ImportError:
+        return None
+    b = np.ones(A.shape[0])
+    Acoo = A.tocoo()
+    rows, cols = Acoo.row.astype(np.int32), Acoo.col.astype(np.int32)
+    tf, ts = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        f = CholeskySolverD(A.shape[0], rows, cols, Acoo.data, MatrixType.COO)
+        tf.append(time.perf_counter() - t)
+        x = np.zeros_like(b)
+        t = time.perf_counter()
+        f.solve(b, x)
+        ts.append(time.perf_counter() - t)
+    return min(tf), min(ts)
 
 
 def main() -> None:

@@ -14,7 +14,11 @@ Prints, and writes as JSON:
    quadrature) solved by this solver, by CVXPY + Clarabel (second-order-cone formulation,
    the plastic term as a sum of norms at the Gauss points) and, on the smallest mesh only,
    by SciPy's ``minimize`` (trust-constr) on a smoothed version; objectives and their gaps.
-   A coarse 40 × 2 mesh (h̄ = 100) is added for SciPy.
+   SciPy runs only with ``--with-scipy``, on a coarse 40 × 2 mesh (h̄ = 100).
+
+3. the full problem at 12.5 m/s on the first two mesh sizes with the
+   convex–concave procedure of SPEC §3 done by Clarabel (``solver.velocity_solver =
+   "clarabel"``, same starts and outer iterations): time and ``J`` against ours.
 
 ``--quick`` runs h̄ = 20 only. Needs ``pip install cvxpy`` for part 2 (skipped otherwise).
 """
@@ -41,13 +45,13 @@ def _mesh(h: float) -> list[str]:
 
 def _case(args) -> dict:
     """One full solve in this (fresh) process."""
-    h, overrides = args
+    h, overrides, extra = args
     import percussion
     from percussion.discrete import discretize
 
     from bench_core import time_factorization, velocity_matrix
 
-    scenario = percussion.load("falling-bar", _mesh(h) + overrides)
+    scenario = percussion.load("falling-bar", _mesh(h) + overrides + list(extra))
     problem = discretize(scenario)
     tf, ts, linear = time_factorization(velocity_matrix(problem))
     t0 = time.perf_counter()
@@ -64,7 +68,9 @@ def _case(args) -> dict:
         "unknowns": int(problem.free_dofs.size),
         "gauss_points": int(problem.rule.n_points),
         "wall_time_s": wall,
-        "peak_memory_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        # the starts run in worker processes: the largest of this process and its children
+        "peak_memory_mib": max(resource.getrusage(who).ru_maxrss for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024.0,
+        "velocity_solver": scenario.solver.velocity_solver,
         "outer_iterations": result.iterations,
         "iterations_per_stage": stages,
         "conic_iterations": result.conic_iterations,
@@ -77,6 +83,25 @@ def _case(args) -> dict:
         "n_fragments_hint": int((result.beta <= 0.5).sum()),
         "linear_solver": linear,
     }
+
+
+def _case_to(queue, args) -> None:
+    queue.put(_case(args))
+
+
+def _run(ctx, h, overrides, extra) -> dict:
+    """One case in a fresh (non-daemonic) process, so that its starts run in parallel."""
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_case_to, args=(queue, (h, overrides, extra)))
+    proc.start()
+    r = queue.get()
+    proc.join()
+    print(f"{r['h']:4g} {r['velocity']:7g} {r['elements']:8d} {r['unknowns']:8d} {r['gauss_points']:6d} "
+          f"{r['wall_time_s']:8.1f} {r['peak_memory_mib']:6.0f} {r['outer_iterations']:5d} "
+          f"{r['conic_iterations']:6d} {r['factorization_s']:9.4f} {r['back_substitution_s']:9.5f} "
+          f"{r['multiple']:7.0f} {r['objective']:13.6e} {r['kkt_residual']:8.1e}  {r['velocity_solver']}", flush=True)
+    print(f"      iterations per stage: {r['iterations_per_stage']}")
+    return r
 
 
 def convex_subproblem(h: float, with_scipy: bool) -> dict:
@@ -164,10 +189,14 @@ def main() -> None:
     ap.add_argument("--sizes", default="20,10,5")
     ap.add_argument("--json", default="benchmarks/results.json")
     ap.add_argument("--skip-full", action="store_true", help="only the convex sub-problem")
+    ap.add_argument("--skip-peer", action="store_true", help="without the Clarabel runs of the full problem")
+    ap.add_argument("--skip-convex", action="store_true", help="without the convex sub-problem")
+    ap.add_argument("--with-scipy", action="store_true",
+                    help="add SciPy trust-constr on a 40 x 2 mesh (it did not finish in 15 minutes here)")
     args = ap.parse_args()
     sizes = [20.0] if args.quick else [float(s) for s in args.sizes.split(",")]
     print(f"machine: {platform.machine()}, {mp.cpu_count()} CPUs, python {platform.python_version()}")
-    out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "full": [], "convex": []}
+    out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "full": [], "peer": [], "convex": []}
     if not args.skip_full:
         print(f"\n{'h':>4s} {'V mm/s':>7s} {'elements':>8s} {'unknowns':>8s} {'gauss':>6s} {'wall s':>8s} {'MiB':>6s} "
               f"{'outer':>5s} {'conic':>6s} {'factor s':>9s} {'solve s':>9s} {'x(f+s)':>7s} {'J':>13s} {'KKT':>8s}")
@@ -175,21 +204,24 @@ def main() -> None:
         for overrides in (BAR_12_5, BAR_1_56):
             rows = []
             for h in sizes:
-                with ctx.Pool(1) as pool:
-                    r = pool.apply(_case, ((h, overrides),))
-                rows.append(r)
-                print(f"{r['h']:4g} {r['velocity']:7g} {r['elements']:8d} {r['unknowns']:8d} {r['gauss_points']:6d} "
-                      f"{r['wall_time_s']:8.1f} {r['peak_memory_mib']:6.0f} {r['outer_iterations']:5d} "
-                      f"{r['conic_iterations']:6d} {r['factorization_s']:9.4f} {r['back_substitution_s']:9.5f} "
-                      f"{r['multiple']:7.0f} {r['objective']:13.6e} {r['kkt_residual']:8.1e}", flush=True)
-                print(f"      iterations per stage: {r['iterations_per_stage']}")
+                rows.append(_run(ctx, h, overrides, ()))
             for a, b in zip(rows, rows[1:]):
                 exponent = math.log(b["wall_time_s"] / a["wall_time_s"]) / math.log(b["elements"] / a["elements"])
                 print(f"      growth {a['elements']} -> {b['elements']} elements: time ~ N^{exponent:.2f}")
                 b["growth_exponent"] = exponent
             out["full"] += rows
+        if not args.skip_peer:
+            print("\nthe convex-concave procedure with Clarabel (SPEC §3: every velocity step one Clarabel solve):")
+            for h in sizes[:2]:
+                peer = _run(ctx, h, BAR_12_5, ('solver.velocity_solver="clarabel"',))
+                ours = next(r for r in out["full"] if r["h"] == h and r["velocity"] == 12500.0)
+                peer["speedup"] = peer["wall_time_s"] / ours["wall_time_s"]
+                peer["J_relative_to_ours"] = (peer["objective"] - ours["objective"]) / abs(ours["objective"])
+                print(f"      h = {h:g}: {peer['speedup']:.1f} x slower than the interior point, its J "
+                      f"{peer['J_relative_to_ours']:+.2e} relative to ours")
+                out["peer"].append(peer)
     print(f"\nconvex sub-problem (q = 1, lambda = 0, beta = 1):")
-    for h in [100.0] + sizes[:2]:
+    for h in [] if args.skip_convex else ([100.0] if args.with_scipy else []) + sizes[:2]:
         row = convex_subproblem(h, with_scipy=h >= 100.0)
         out["convex"].append(row)
         print("  " + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in row.items()),

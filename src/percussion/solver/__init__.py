@@ -73,8 +73,8 @@ def solve_problem(
 
     The starts are independent and run in parallel processes (``workers``, default: one
     per start up to the number of CPUs; ``workers = 1`` runs them one after the other in
-    this process). Each start is deterministic, so the result does not depend on the
-    scheduling.
+    this process, as in a daemonic process, which may not have children). Each start is
+    deterministic, so the result does not depend on the scheduling.
 
     A checkpoint written to ``checkpoint_path`` after each outer iteration holds the
     starts in progress and the finished ones. Restarting from it with the same scenario
@@ -139,7 +139,8 @@ def solve_problem(
 
     todo = [n for n in names if n in plan]
     workers = workers or min(len(todo), os.cpu_count() or 1) or 1
-    if workers == 1 or len(todo) <= 1:
+    # a daemonic process (a multiprocessing pool's worker, say) may not start processes
+    if workers == 1 or len(todo) <= 1 or multiprocessing.current_process().daemon:
         for name in todo:
             _run_start(name, problem, options, plan[name], lambda *event: handle(*event))
     else:

@@ -125,15 +125,21 @@ def _jordan_solve(lam: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 def _max_step_soc(s: np.ndarray, ds: np.ndarray) -> float:
     """Largest ``α`` with ``s + α ds`` in every cone (``inf`` when unbounded): the
-    smallest positive root of ``jdet(s + α ds) = a α² + 2 b α + c``."""
-    a = _jdet(ds)
-    b = s[0] * ds[0] - _dot(s[1:], ds[1:])
-    c = _jdet(s)
+    smallest positive root of ``jdet(s + α ds) = a α² + 2 b α + c``, computed with
+    ``s`` and ``ds`` scaled to unit size per cone (no overflow for huge directions)."""
+    ns = np.abs(s).max(axis=0)
+    nd = np.abs(ds).max(axis=0)
+    nd = np.where(nd > 0, nd, 1.0)
+    sn, dn = s / ns, ds / nd
+    a = _jdet(dn)
+    b = sn[0] * dn[0] - _dot(sn[1:], dn[1:])
+    c = _jdet(sn)
     disc = b * b - a * c
     ok = (disc >= 0) & ((a < 0) | (b < 0))
     if not np.any(ok):
         return np.inf
-    return float(np.min(c[ok] / (np.sqrt(disc[ok]) - b[ok])))
+    # a step α of the scaled direction is a step α ns/nd of the original one
+    return float(np.min((c[ok] / (np.sqrt(disc[ok]) - b[ok])) * ns[ok] / nd[ok]))
 
 
 def _strictly_inside(v: np.ndarray) -> bool:
