@@ -46,6 +46,9 @@ class SolverState:
     stress: np.ndarray | None = None
     pressure: np.ndarray | None = None
     contact_reaction: np.ndarray | None = None
+    # scaled duals of the last structured velocity step (the next one's warm start)
+    cone_duals: np.ndarray | None = None
+    inequality_duals: np.ndarray | None = None
 
     @property
     def q(self) -> float:
@@ -53,6 +56,7 @@ class SolverState:
 
 
 _ARRAYS = ("U", "beta", "stress", "pressure", "contact_reaction")
+_STATE_ARRAYS = _ARRAYS + ("cone_duals", "inequality_duals")
 
 
 @dataclass
@@ -77,7 +81,7 @@ def mesh_fingerprint(mesh) -> str:
 def _split(record: dict, prefix: str, arrays: dict) -> dict:
     meta = {}
     for key, value in record.items():
-        if key in _ARRAYS:
+        if key in _STATE_ARRAYS:
             if value is not None:
                 arrays[f"{prefix}{key}"] = np.asarray(value)
         else:
@@ -85,9 +89,9 @@ def _split(record: dict, prefix: str, arrays: dict) -> dict:
     return meta
 
 
-def _join(meta: dict, prefix: str, data) -> dict:
+def _join(meta: dict, prefix: str, data, keys=_ARRAYS) -> dict:
     record = dict(meta)
-    for key in _ARRAYS:
+    for key in keys:
         name = f"{prefix}{key}"
         record[key] = data[name].copy() if name in data else None
     return record
@@ -134,7 +138,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             meta = json.loads(str(data["meta"]))
             if meta.get("format") != FORMAT:
                 raise CheckpointError(f"{path} is not a percussion checkpoint")
-            running = {name: _join(st, f"running__{name}__", data) for name, st in meta["running"].items()}
+            running = {name: _join(st, f"running__{name}__", data, _STATE_ARRAYS) for name, st in meta["running"].items()}
             finished = {name: _join(rec, f"finished__{name}__", data) for name, rec in meta["finished"].items()}
     except CheckpointError:
         raise

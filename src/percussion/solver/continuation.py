@@ -79,6 +79,11 @@ def initial_state(problem: DiscreteProblem, options: ContinuationOptions) -> Sol
 
 Progress = Callable[[dict], None]
 
+# inner tolerance of the velocity steps that only have to point the outer iteration the
+# right way (the floor still falling, or an intermediate stage); the final ones use the
+# step's own (1e-9)
+ROUGH_TOLERANCE = 1e-6
+
 
 def run_continuation(
     problem: DiscreteProblem,
@@ -113,7 +118,12 @@ def run_continuation(
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
             where = f"start '{name}', stage {state.stage} (q = {q}), outer iteration {state.iteration + 1}"
             try:
-                sol = step.solve(beta, tangent, U_guess=U)
+                # within a stage, the previous step's duals warm-start this one
+                warm = (state.cone_duals, state.inequality_duals) if state.iteration > 0 and state.cone_duals is not None else None
+                # while the floor still falls, or before the final stage, the step only
+                # has to point the outer iteration the right way: a looser inner tolerance
+                exact = final and (state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0)
+                sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=None if exact else ROUGH_TOLERANCE)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
             U = sol.U
@@ -141,6 +151,7 @@ def run_continuation(
             stuck = at_floor and np.array_equal(U, state.U) and np.array_equal(beta, state.beta)
             state.U, state.beta = U, beta
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
+            state.cone_duals, state.inequality_duals = sol.duals if sol.duals is not None else (None, None)
             state.kkt, state.objective_previous = kkt, J
             state.floor = max(state.floor * options.floor_factor, options.floor_min)
             state.converged = bool(done and final)

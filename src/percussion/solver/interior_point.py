@@ -305,10 +305,17 @@ class ConeQPSolver:
         max_iterations: int = 100,
         step_fraction: float = 0.99,
         t_shift: float = 0.01,
+        warm: tuple[np.ndarray, np.ndarray] | None = None,
+        warm_shift: float = 1e-3,
     ) -> IPMResult:
         """Minimize with ``φ_g(t) = a_g t + b_g t^q`` from the primal guess ``x0`` (any
         point: the inequalities may be violated there). The cone variables start at
-        ``t = ||E x0 + f|| + t_shift``, the slacks at ``max(G x0 + h, 0) + t_shift``."""
+        ``t = ||E x0 + f|| + t_shift``, the slacks at ``max(G x0 + h, 0) + t_shift``.
+
+        ``warm = (z, y)``, the duals of a neighbouring problem (the previous outer
+        iteration's), starts the duals there, pushed inside their cones, and the primal
+        cone and slack variables ``warm_shift`` from the boundary: the barrier then starts
+        near the end of the previous solve instead of at its beginning."""
         qp, ng, m = self.qp, self.ng, self.n_cell
         q = qp.q
         smooth = q > 1.0
@@ -334,6 +341,14 @@ class ConeQPSolver:
         z[0] = np.maximum(z[0], 1e-3 * max(float(np.mean(z[0])), 1e-300))
         sl = np.maximum(G @ x + qp.h, 0.0) + t_shift
         y = float(np.mean(s[0] * z[0])) / sl
+        if warm is not None:
+            z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
+            scale = float(np.mean(np.abs(z_w[0])))
+            s[0] = np.sqrt(_dot(e, e)) + warm_shift
+            z = z_w.copy()
+            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(_dot(z_w[1:], z_w[1:]))) + warm_shift * scale
+            sl = np.maximum(G @ x + qp.h, 0.0) + warm_shift
+            y = np.maximum(y_w, 0.0) + warm_shift * scale
         nu = ng + qp.h.size
         status, history, best = "MaxIterations", [], None
         for it in range(1, max_iterations + 1):

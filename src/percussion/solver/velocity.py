@@ -58,6 +58,9 @@ class VelocitySolution:
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0 (nodal percussion)
     iterations: int
     status: str
+    # the scaled duals of the structured method (cones (ng, 4), inequalities), to warm-start
+    # the next step; None when Clarabel solved it
+    duals: tuple[np.ndarray, np.ndarray] | None = None
 
 
 class VelocityStep:
@@ -197,29 +200,32 @@ class VelocityStep:
             return np.concatenate([self.c_u, a, b])
         return np.concatenate([self.c_u, a + b])
 
-    def solve(self, beta: np.ndarray, tangent: np.ndarray, U_guess: np.ndarray | None = None) -> VelocitySolution:
+    def solve(self, beta: np.ndarray, tangent: np.ndarray, U_guess: np.ndarray | None = None, warm=None, tol=None) -> VelocitySolution:
         """The exact minimizer of the convexified step, by the structured interior-point
-        method started from ``U_guess`` (default ``U-``); if that fails, by Clarabel."""
+        method started from ``U_guess`` (default ``U-``) and the duals ``warm`` of the
+        previous step (see :meth:`ConeQPSolver.solve`); if that fails, by Clarabel."""
         if self.method == "interior-point":
             try:
-                return self.solve_structured(beta, tangent, U_guess)
+                return self.solve_structured(beta, tangent, U_guess, warm, tol)
             except IPMFailure as exc:
                 self.fallback = str(exc)
         return self.solve_clarabel(beta, tangent)
 
-    def solve_structured(self, beta, tangent, U_guess=None) -> VelocitySolution:
+    def solve_structured(self, beta, tangent, U_guess=None, warm=None, tol=None) -> VelocitySolution:
         a, b = self.point_costs(beta, tangent)
         U0 = self.problem.U_before if U_guess is None else U_guess
         if self._ipm is None:
             self._ipm = ConeQPSolver(self.qp)
-        res = self._ipm.solve(a, b, U0 / self.V, tol=self.tol)
+        res = self._ipm.solve(a, b, U0 / self.V, tol=self.tol if tol is None else tol, warm=warm)
         if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
             raise IPMFailure("non-finite solution")
         p = self.problem
         U = self.V * res.x
         U[p.clamped_dofs] = 0.0
         m = p.mesh.n_cells
-        return self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, f"{res.status} (interior-point)")
+        sol = self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, f"{res.status} (interior-point)")
+        sol.duals = (res.z, res.y)
+        return sol
 
     def _solution(self, U, z_div, z_con, z_soc, iterations, status) -> VelocitySolution:
         """Multipliers in physical units from the scaled duals."""
