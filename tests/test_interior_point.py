@@ -141,6 +141,7 @@ def test_a_failing_interior_point_falls_back_to_clarabel(monkeypatch):
     monkeypatch.setattr(velocity_module.VelocityStep, "solve_structured", fail)
     r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"]}))
     assert r.converged
+    assert all("after the interior point: forced" in rec["velocity_step"] for rec in r.history)
     plain = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
     assert r.objective == plain.objective  # every step went to Clarabel
 

@@ -141,6 +141,7 @@ def run_continuation(
                 "relative_change": float(change) if np.isfinite(change) else None,
                 "kkt": kkt["total"],
                 "conic_iterations": sol.iterations,
+                "velocity_step": sol.status,
                 "floor": state.floor,
                 "time_s": time.perf_counter() - t0,
             }

@@ -32,7 +32,6 @@ solver's, so the caller turns them into stresses, pressures and reactions unchan
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,8 +40,7 @@ import scipy.sparse as sp
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult"]
 
-_DEBUG = bool(os.environ.get("PERCUSSION_IPM_DEBUG"))
-_REFINE = int(os.environ.get("IPM_REFINE", "1"))
+_REFINE = 1  # rounds of iterative refinement of the corrector
 _RIGID = 1e-11  # scaled strain-rate norm below which a point counts as rigid
 _ALMOST = 1e-6  # accepted when the iteration stalls (cf. Clarabel's reduced tolerances)
 _BALANCE = 100.0  # re-centre when the residual exceeds the relative gap this much ...
@@ -381,8 +379,6 @@ class ConeQPSolver:
             gap_rel = gap_chk / max(1.0, abs(objective))
             merit = max(res, gap_rel)
             history.append(merit)
-            if _DEBUG:
-                print(f"  it {it:3d} obj {objective:.10e} merit {merit:.1e} res {res:.1e} gap {gap:.1e}")
             if merit <= tol:
                 status, z = "Solved", z_chk
                 break
@@ -480,8 +476,6 @@ class ConeQPSolver:
                     s[0] = t_best
                     break
                 raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}")
-            if _DEBUG:
-                print(f"      alpha {alpha:.2e} sigma {sigma:.2e}")
             x = x + alpha * dx
             s, z = s_new, z_new
             sl = sl + alpha * dsl

@@ -1,22 +1,25 @@
-"""The velocity step: ``U+`` for a fixed damage, as one convex conic program.
+"""The velocity step: ``U+`` for a fixed damage, as one convex cone program.
 
 With ``β`` fixed, the only non-convex part of ``J`` is the concave term
 ``(2λ/r)||e||^r``. It is replaced by its tangent at the current strain-rate norms
 ``t̃_g`` (convex–concave procedure): ``(2λ/r)t^r ≤ (2λ/r)t̃^r + 2λ t̃^(r−1)(t − t̃)``, a
 majorizer that touches at ``t = t̃``. The step then minimizes, exactly, the convex problem
 
-``ρ/2|U−U-|²_M + λs/2|U+U-|²_MΓ − F·U + Σ_g w_g [2λ t̃_g^(r−1) t_g + (2μ/q) b_g s_g]``
+``ρ/2|U−U-|²_M + λs/2|U+U-|²_MΓ − F·U + Σ_g w_g [2λ t̃_g^(r−1) t_g + (2μ/q) b_g t_g^q]``
 
-over ``U`` (free dofs), ``t_g ≥ ||e_g(U)||`` (second-order cones) and ``s_g ≥ t_g^q``
-(power cones ``(s, 1, t) ∈ K_pow(1/q)``; for ``q = 1`` simply ``s = t``), subject to
+over ``U`` (free dofs) and ``t_g ≥ ||e_g(U)||`` (second-order cones), subject to
 ``mean div(U + U-) ≥ 0`` per cell and ``U·N ≤ 0`` at the contact nodes; ``b_g`` is
-``(β- + β)/2`` at the Gauss points. It is solved by the Clarabel interior-point solver on
-a nondimensionalized copy (velocities by ``V``, strain rates by ``V/h̄``, ``J`` by
-``ρV²|Ω|``). The constant matrices are built once per ``q``.
+``(β- + β)/2`` at the Gauss points. Everything is nondimensionalized (velocities by
+``V``, strain rates by ``V/h̄``, ``J`` by ``ρV²|Ω|``) and built once per ``q``.
 
-The conic duals give the multipliers of the discrete problem: the percussion stress
-``Σ_g`` at each Gauss point (``[Σxx, Σyy, √2 Σxy]``, eq. 18 without the pressure), the
-cell pressure ``p ≥ 0`` (eq. 22) and the nodal contact reaction ``r_N ≥ 0`` (eq. 21).
+Two solvers (``method``): the structured interior-point method of
+:mod:`.interior_point` (the default), with Clarabel as its fallback; or Clarabel alone,
+given the same problem as a conic program with power cones ``(s_g, 1, t_g) ∈ K_pow(1/q)``
+for ``s_g ≥ t_g^q``.
+
+The duals give the multipliers of the discrete problem: the percussion stress ``Σ_g``
+at each Gauss point (``[Σxx, Σyy, √2 Σxy]``, eq. 18 without the pressure), the cell
+pressure ``p ≥ 0`` (eq. 22) and the nodal contact reaction ``r_N ≥ 0`` (eq. 21).
 """
 
 from __future__ import annotations
@@ -208,7 +211,9 @@ class VelocityStep:
             try:
                 return self.solve_structured(beta, tangent, U_guess, warm, tol)
             except IPMFailure as exc:
-                self.fallback = str(exc)
+                sol = self.solve_clarabel(beta, tangent)
+                sol.status = f"{sol.status} (Clarabel, after the interior point: {exc})"
+                return sol
         return self.solve_clarabel(beta, tangent)
 
     def solve_structured(self, beta, tangent, U_guess=None, warm=None, tol=None) -> VelocitySolution:
