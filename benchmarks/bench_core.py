@@ -5,9 +5,8 @@
 For each mesh size h̄ it prints: elements, unknowns, Gauss points, wall time and outer
 iterations of the solve, conic (interior-point) iterations, the time of one
 factorization and one back-substitution of the SPD velocity matrix of SPEC §3
-(``ρM + λsMΓ + r_a BᵀWB + r_b DᵀD + r_c CᵀC``, sparse Cholesky from cholespy when
-the same LDLᵀ as the solver's, qdldl), and the solve time as a multiple of
-(factorization + back-substitution).
+(``ρM + λsMΓ + r_a BᵀWB + r_b DᵀD + r_c CᵀC``, with qdldl, the LDLᵀ the solver uses),
+and the solve time as a multiple of (factorization + back-substitution).
 """
 
 from __future__ import annotations
@@ -54,27 +53,6 @@ def time_factorization(A: sp.csc_matrix, repeat: int = 3) -> tuple[float, float,
         f.solve(b)
         ts.append(time.perf_counter() - t)
     return min(tf), min(ts), "qdldl (LDLᵀ, AMD)"
-
-
-def time_cholespy(A: sp.csc_matrix, repeat: int = 3) -> tuple[float, float] | None:
-    """The same with cholespy (CHOLMOD), when installed: a second opinion on the floor."""
-    try:
-        from cholespy import CholeskySolverD, MatrixType
-    except ImportError:
-        return None
-    b = np.ones(A.shape[0])
-    Acoo = A.tocoo()
-    rows, cols = Acoo.row.astype(np.int32), Acoo.col.astype(np.int32)
-    tf, ts = [], []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        f = CholeskySolverD(A.shape[0], rows, cols, Acoo.data, MatrixType.COO)
-        tf.append(time.perf_counter() - t)
-        x = np.zeros_like(b)
-        t = time.perf_counter()
-        f.solve(b, x)
-        ts.append(time.perf_counter() - t)
-    return min(tf), min(ts)
 
 
 def main() -> None:
