@@ -107,7 +107,6 @@ def _run(ctx, h, overrides, extra) -> dict:
 def convex_subproblem(h: float, with_scipy: bool) -> dict:
     """q = 1, λ = 0, β = 1 fixed (c huge: the damage cannot change): this solver vs CVXPY + Clarabel (vs SciPy)."""
     import percussion
-    from percussion.discrete import discretize
     from percussion.functional import objective
 
     over = _mesh(h) + BAR_12_5 + ["material.q=1.0", "material.lambda=0.0", "material.c=1e30", "solver.q_path=[1.0]",
@@ -220,7 +219,7 @@ def main() -> None:
                 print(f"      h = {h:g}: {peer['speedup']:.1f} x slower than the interior point, its J "
                       f"{peer['J_relative_to_ours']:+.2e} relative to ours")
                 out["peer"].append(peer)
-    print(f"\nconvex sub-problem (q = 1, lambda = 0, beta = 1):")
+    print("\nconvex sub-problem (q = 1, lambda = 0, beta = 1):")
     for h in [] if args.skip_convex else ([100.0] if args.with_scipy else []) + sizes[:2]:
         row = convex_subproblem(h, with_scipy=h >= 100.0)
         out["convex"].append(row)

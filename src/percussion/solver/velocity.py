@@ -120,20 +120,17 @@ class VelocityStep:
         """The same step as a general conic program for Clarabel (built on first use)."""
         if self._clarabel_ready:
             return
-        problem, mat = self.problem, self.problem.material
-        V, es, Js, h = self.V, self.es, self.Js, self.h
+        problem = self.problem
+        V, es, h = self.V, self.es, self.h
         free = problem.free_dofs
         nf, ng = self.nf, self.ng
         nvar = nf + ng * (2 if self.power else 1)
         self.nvar = nvar
 
-        # quadratic part: ρM + MΓ on the free dofs (scaled)
-        K = (mat.rho * problem.mass + problem.contact_mass).tocsc()[free][:, free]
-        g = -mat.rho * (problem.mass @ problem.U_before) + problem.contact_mass @ problem.U_before
-        g = (g - problem.external_load)[free]
-        P = sp.block_diag([(V**2 / Js) * K, sp.csc_matrix((nvar - nf, nvar - nf))], format="csc")
+        # quadratic part: the structured problem's ρM + MΓ and linear term, on the free dofs
+        P = sp.block_diag([self.qp.P.tocsc()[free][:, free], sp.csc_matrix((nvar - nf, nvar - nf))], format="csc")
         self.P = sp.triu(P, format="csc")
-        self.c_u = (V / Js) * g
+        self.c_u = self.qp.c[free]
 
         B = problem.strain_rate.tocsc()[:, free]
         D = problem.mean_divergence.tocsc()[:, free]
