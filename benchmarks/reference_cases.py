@@ -32,7 +32,7 @@ CASES = [
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", default="benchmarks/reference_cases.json")
+    ap.add_argument("--json", default=str(Path(__file__).with_name("reference_cases.json")))
     ap.add_argument("--only", help="run only cases whose label contains this, e.g. 'heavy 12.5'")
     args = ap.parse_args()
     rows = []

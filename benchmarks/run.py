@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import math
 import multiprocessing as mp
 import platform
@@ -186,7 +187,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="h̄ = 20 only")
     ap.add_argument("--sizes", default="20,10,5")
-    ap.add_argument("--json", default="benchmarks/results.json")
+    ap.add_argument("--json", default=str(Path(__file__).with_name("results.json")))
     ap.add_argument("--skip-full", action="store_true", help="only the convex sub-problem")
     ap.add_argument("--skip-peer", action="store_true", help="without the Clarabel runs of the full problem")
     ap.add_argument("--skip-convex", action="store_true", help="without the convex sub-problem")
