@@ -162,3 +162,15 @@ def test_an_unknown_velocity_solver_is_refused_by_name():
 
     with pytest.raises(ScenarioError, match=r'solver.velocity_solver = "ipopt" is not a known velocity solver.*clarabel'):
         make(SMALL_BAR, solver={"velocity_solver": "ipopt"})
+
+
+def test_a_stalled_step_that_raises_j_is_redone_by_clarabel():
+    """Strain-rate costs 1e9 times the kinetic ones (ρ = 1e-6, 1 mm/s, λ = 100 on a
+    small block): the interior point stalls at its reduced tolerance and J jumps by orders
+    of magnitude between outer iterations; those steps are redone by Clarabel, and the
+    run converges (without the guard: 30 iterations, not converged)."""
+    s = make(BLOCK, mesh={"nx": 6, "ny": 2}, material={"rho": 1e-6, "q": 1.01, "lambda": 100.0, "w": 10.0},
+             before={"velocity": [0.0, -1.0]}, solver={"q_path": [2.0, 1.01], "max_iterations": 30})
+    r = solve(s)
+    assert r.converged and r.kkt["total"] < 1e-4
+    assert any("after a stalled interior point raised J" in rec["velocity_step"] for rec in r.history)

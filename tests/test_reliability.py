@@ -369,7 +369,8 @@ def test_damage_step_returns_the_minimizer_of_its_box_qp(t, beta_before, c, k, w
 
 BLOCK_H = math.sqrt((100.0 / 6) * (50.0 / 2))  # h̄ of the 6 x 2 block
 CONIC_FAILURE = re.compile(
-    r"start '\w+', stage \d+ \(q = \S+\), outer iteration \d+: velocity step \(q = \S+\): "
+    r"start '\w+', stage \d+ \(q = \S+\), outer iteration \d+: (the interior point failed \(.*\), then )?"
+    r"velocity step \(q = \S+\): "
     r"the conic solver did not solve it \(statuses .*\)"
 )
 

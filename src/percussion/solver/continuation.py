@@ -83,6 +83,9 @@ Progress = Callable[[dict], None]
 # right way (the floor still falling, or an intermediate stage); the final ones use the
 # step's own (1e-9)
 ROUGH_TOLERANCE = 1e-6
+# a relative rise of J after a stalled ("AlmostSolved") interior-point step beyond which
+# the step is redone by Clarabel; rounding-level rises at the end of a run are 1e-7–4e-6
+JUMP = 1e-3
 
 
 def run_continuation(
@@ -124,11 +127,17 @@ def run_continuation(
                 # has to point the outer iteration the right way: a looser inner tolerance
                 exact = final and (state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0)
                 sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=None if exact else ROUGH_TOLERANCE)
+                U_new, beta_new, J = _damage_and_objective(problem, damage, sol, q, beta)
+                if sol.status.startswith("AlmostSolved") and J - state.objective_previous > JUMP * abs(state.objective_previous):
+                    # the interior point stalled at its reduced tolerance and J jumped up
+                    # (seen when the strain-rate costs dwarf the kinetic ones): redo the
+                    # step with Clarabel
+                    sol = step.solve_clarabel(beta, tangent)
+                    sol.status = f"{sol.status} (Clarabel, after a stalled interior point raised J)"
+                    U_new, beta_new, J = _damage_and_objective(problem, damage, sol, q, beta)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
-            U = sol.U
-            beta = damage.solve(strain_rate_norm(problem, U), q, beta)
-            J = objective(problem, U, beta, q)
+            U, beta = U_new, beta_new
             _check_finite(where, U, beta, J)
             kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage)
             change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
@@ -184,6 +193,12 @@ def run_continuation(
         wall_time_s=state.elapsed_s,
         history=list(state.history),
     )
+
+
+def _damage_and_objective(problem, damage, sol, q, beta):
+    """The damage step after the velocity step ``sol`` (from ``beta``), and ``J`` there."""
+    beta_new = damage.solve(strain_rate_norm(problem, sol.U), q, beta)
+    return sol.U, beta_new, objective(problem, sol.U, beta_new, q)
 
 
 def _check_finite(where: str, U, beta, J) -> None:

@@ -208,7 +208,10 @@ class VelocityStep:
             try:
                 return self.solve_structured(beta, tangent, U_guess, warm, tol)
             except IPMFailure as exc:
-                sol = self.solve_clarabel(beta, tangent)
+                try:
+                    sol = self.solve_clarabel(beta, tangent)
+                except SolverFailure as fallback:
+                    raise SolverFailure(f"the interior point failed ({exc}), then {fallback}") from None
                 sol.status = f"{sol.status} (Clarabel, after the interior point: {exc})"
                 return sol
         return self.solve_clarabel(beta, tangent)
