@@ -46,6 +46,24 @@ k = 0.1
 w = 2000.0
 """
 
+# the three supports of the falling bar (SPEC §4) with h̄-wide faces, as TOML
+BAR_OBSTACLES_TOML = """\
+[[obstacles]]
+segment = [[0.0, 0.0], [200.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+
+[[obstacles]]
+segment = [[1800.0, 0.0], [2200.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+
+[[obstacles]]
+segment = [[3800.0, 0.0], [4000.0, 0.0]]
+normal = [0.0, 1.0]
+lambda_s = 100.0
+"""
+
 
 def make(base: dict, **changes):
     """A scenario from ``base`` with ``section={key: value}`` changes."""

@@ -17,7 +17,7 @@ import meshio
 import numpy as np
 import pytest
 
-from conftest import BAR_MATERIAL_TOML
+from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
 
 from percussion.cli import main
 from percussion.mesh import MeshError, from_arrays, read, rectangle
@@ -40,22 +40,7 @@ kind = "mesh"
 file = "body.vtu"
 """
 
-OBSTACLES = """\
-[[obstacles]]
-segment = [[0.0, 0.0], [200.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-
-[[obstacles]]
-segment = [[1800.0, 0.0], [2200.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-
-[[obstacles]]
-segment = [[3800.0, 0.0], [4000.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-"""
+OBSTACLES = BAR_OBSTACLES_TOML
 
 BASE = f"""\
 name = "bar"

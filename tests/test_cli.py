@@ -6,7 +6,7 @@ import meshio
 import numpy as np
 import pytest
 
-from conftest import BAR_MATERIAL_TOML
+from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
 
 from percussion.cli import main
 from percussion.scenario import load, to_dict
@@ -20,19 +20,7 @@ height = 200.0
 [mesh]
 nx = 20
 ny = 2
-{BAR_MATERIAL_TOML}[[obstacles]]
-segment = [[0.0, 0.0], [200.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-[[obstacles]]
-segment = [[1800.0, 0.0], [2200.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-[[obstacles]]
-segment = [[3800.0, 0.0], [4000.0, 0.0]]
-normal = [0.0, 1.0]
-lambda_s = 100.0
-[before]
+{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}[before]
 velocity = [0.0, -1562.5]
 [solver]
 q_path = [2.0, 1.01]
