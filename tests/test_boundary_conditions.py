@@ -7,6 +7,7 @@ from scipy.optimize import minimize
 from conftest import BLOCK, SMALL_BAR, check_invariants, make
 from percussion import solve
 from percussion.discrete import discretize
+from percussion.mesh import build_mesh
 from percussion.post.energy import energy_balance
 
 RIGID = {"mu": 1e4, "lambda": 0.0, "q": 1.0, "w": 1e12}  # the rigid limit of SPEC §1
@@ -92,7 +93,7 @@ def test_rotating_block_in_the_rigid_limit():
 
 def test_previous_damage_field_never_heals_and_is_used():
     s = make(SMALL_BAR)
-    X = s.build_mesh().nodes
+    X = build_mesh(s).nodes
     beta_before = np.where(np.abs(X[:, 0] - 1000.0) < 1.0, 0.0, 1.0)  # a cut through the bar at x = 1000
     r = solve(s, beta_before=beta_before)
     check_invariants(r)
@@ -103,7 +104,7 @@ def test_previous_damage_field_never_heals_and_is_used():
 
 def test_bad_fields_before_are_refused():
     s = make(BLOCK)
-    n = s.build_mesh().n_nodes
+    n = build_mesh(s).n_nodes
     with pytest.raises(ValueError, match="values in \\[0, 1\\]"):
         discretize(s, beta_before=np.full(n, 1.5))
     with pytest.raises(ValueError, match="shape"):

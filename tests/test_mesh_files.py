@@ -6,6 +6,7 @@ import pytest
 
 from conftest import BAR_MATERIAL_TOML, SMALL_BAR, check_invariants, make
 from percussion import solve
+from percussion.mesh import build_mesh
 from percussion.scenario import load
 
 ANGLE = np.deg2rad(30.0)
@@ -29,7 +30,7 @@ def test_bar_tilted_by_30_degrees_from_a_mesh_file_gives_the_turned_solution(tmp
     """The small bar, its supports and U- turned by 30°, the mesh read from a .vtu file
     relative to the scenario: U+ turns with them, β+ is unchanged."""
     flat = make(SMALL_BAR, solver={"q_path": [1.01], "starts": ["direct"]})
-    mesh = flat.build_mesh()
+    mesh = build_mesh(flat)
     nodes = mesh.nodes @ R.T
     meshio.write(tmp_path / "bar.vtu", meshio.Mesh(np.column_stack([nodes, np.zeros(len(nodes))]), [("quad", mesh.cells)]))
     blocks = []

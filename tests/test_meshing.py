@@ -6,9 +6,8 @@ import gmsh
 import numpy as np
 import pytest
 
-from percussion.mesh import MeshError
-from percussion.meshing import annulus, annulus_divisions
-from percussion.scenario import ScenarioError, from_dict, load, to_dict, validate_against_mesh
+from percussion.mesh import MeshError, annulus, annulus_divisions, build_mesh, validate_against_mesh
+from percussion.scenario import ScenarioError, from_dict, load, to_dict
 
 CENTER, RI, RO = (10.0, -20.0), 30.0, 50.0
 
@@ -86,7 +85,7 @@ def changed(base, section, **values):
 
 def test_annulus_scenario_builds_its_mesh_and_round_trips():
     s = from_dict(RING)
-    mesh = s.build_mesh()
+    mesh = build_mesh(s)
     assert mesh.n_cells == 2 * 24  # 2 across, 4 x round(80π / 10 / 4) = 24 around
     validate_against_mesh(s, mesh)
     d = to_dict(s)
@@ -97,18 +96,18 @@ def test_annulus_scenario_builds_its_mesh_and_round_trips():
 def test_rectangle_by_element_size():
     s = from_dict(BAR)
     assert s.mesh.divisions(400.0, 20.0) == (20, 1)
-    mesh = s.build_mesh()
+    mesh = build_mesh(s)
     assert (mesh.n_cells, mesh.n_nodes) == (20, 42)
     assert to_dict(s)["mesh"] == {"size": 20.0}  # what was given, not nx, ny
     assert from_dict(changed(BAR, "mesh", size=8.0)).mesh.divisions(400.0, 20.0) == (50, 3)  # 2.5 -> 3
-    assert from_dict(changed(BAR, "mesh", size=1000.0)).build_mesh().n_cells == 1  # at least 1 x 1
+    assert build_mesh(from_dict(changed(BAR, "mesh", size=1000.0))).n_cells == 1  # at least 1 x 1
     assert to_dict(from_dict(changed(BAR, "mesh", size=None, nx=4, ny=2)))["mesh"] == {"nx": 4, "ny": 2}
 
 
 def test_set_mesh_size_replaces_nx_ny_and_back():
     s = load("falling-bar", ["mesh.size=400"])
     assert (s.mesh.nx, s.mesh.ny, s.mesh.size) == (None, None, 400.0)
-    assert s.build_mesh().n_cells == 10
+    assert build_mesh(s).n_cells == 10
     s = load("slab-impact", ["mesh.nx=10", "mesh.ny=2"])
     assert (s.mesh.nx, s.mesh.ny, s.mesh.size) == (10, 2, None)
     with pytest.raises(ScenarioError, match=r"mesh\.size = 40\.0 and mesh\.nx = 10 are both given.*--set mesh\.size=40"):

@@ -9,8 +9,7 @@ from matplotlib.image import imread
 
 from conftest import SMALL_BAR, make
 from percussion.discrete import discretize
-from percussion.mesh import QuadMesh, rectangle
-from percussion.meshing import annulus
+from percussion.mesh import QuadMesh, annulus, build_mesh, rectangle
 from percussion.output.plots import plot_fragments, plot_lines
 from percussion.output.vtu import read_vtu
 from percussion.post.fragments import find_fragments
@@ -116,7 +115,7 @@ def test_fragment_motions_on_a_hand_made_result():
     central support, the right one falls without touching (the support under it is
     removed) — velocities made by hand."""
     s = make(SMALL_BAR, obstacles=SMALL_BAR["obstacles"][:2])
-    mesh = s.build_mesh()  # 40 x 4 cells of 100 x 50 mm
+    mesh = build_mesh(s)  # 40 x 4 cells of 100 x 50 mm
     x = mesh.nodes[:, 0]
     beta = np.minimum(column_band(mesh, 1000.0, 1100.0), column_band(mesh, 2900.0, 3000.0))
     U = np.zeros((mesh.n_nodes, 2))

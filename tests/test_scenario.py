@@ -11,20 +11,17 @@ import pytest
 
 from conftest import BAR_MATERIAL_TOML
 
-from percussion.mesh import rectangle
+from percussion.mesh import build_mesh, contact_nodes, nodes_on_segment, rectangle, validate_against_mesh
 from percussion.scenario import (
     Obstacle,
     Scenario,
     ScenarioError,
     builtin_names,
     builtin_text,
-    contact_nodes,
     from_dict,
     load,
-    nodes_on_segment,
     to_dict,
     to_toml,
-    validate_against_mesh,
 )
 
 # A small bar (400 x 20 mm, 20 x 2 cells) resting on one support under its left end.
@@ -184,7 +181,7 @@ def test_mesh_kind_round_trip_and_relative_file(tmp_path):
     text = text.replace("nx = 20\nny = 2\n", "")
     s = load(write(tmp_path, text))
     assert s.base_dir == tmp_path.resolve()
-    assert s.build_mesh().n_cells == 2
+    assert build_mesh(s).n_cells == 2
     assert "length" not in to_dict(s)["geometry"] and to_dict(s)["mesh"] == {}
     assert from_dict(to_dict(s), base_dir=tmp_path) == s
 

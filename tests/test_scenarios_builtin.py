@@ -12,7 +12,8 @@ from percussion import solve
 from percussion.post.energy import energy_balance
 from percussion.post.fragments import find_fragments
 from percussion.post.regime import fragment_motions
-from percussion.scenario import builtin_names, builtin_text, contact_nodes, from_dict, load, to_dict, to_toml
+from percussion.mesh import build_mesh, contact_nodes
+from percussion.scenario import builtin_names, builtin_text, from_dict, load, to_dict, to_toml
 from percussion.solver.kkt import constitutive_stress
 
 PAPER = {  # SPEC §4, as printed
@@ -60,7 +61,7 @@ def test_paper_size_meshes():
     assert (bar.mesh.nx, bar.mesh.ny) == (light.mesh.nx, light.mesh.ny) == (200, 10)
     slab = load("slab-impact")
     assert slab.mesh.divisions(slab.geometry.length, slab.geometry.height) == (420, 42)
-    from percussion.meshing import annulus_divisions
+    from percussion.mesh import annulus_divisions
 
     g, size = load("annular-disk").geometry, load("annular-disk").mesh.size
     assert annulus_divisions(g.inner_radius, g.outer_radius, size) == (40, 504)
@@ -75,7 +76,7 @@ def test_light_bar_is_the_heavy_bar_ten_times_lighter():
 
 def test_ring_contact_is_the_bottom_arc():
     s = load("annular-disk", ["mesh.size=20"])
-    mesh = s.build_mesh()
+    mesh = build_mesh(s)
     touching = contact_nodes(mesh, s.obstacles[0])
     centre, radius = np.asarray(s.geometry.center), s.geometry.outer_radius
     angle = np.degrees(np.arctan2(*(mesh.nodes[touching] - centre).T[::-1]))

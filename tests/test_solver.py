@@ -8,7 +8,7 @@ from percussion import solve
 from percussion.api import options_from
 from percussion.discrete import discretize
 from percussion.functional import objective
-from percussion.mesh import from_arrays
+from percussion.mesh import build_mesh, from_arrays
 from percussion.solver import solve_problem
 from percussion.solver.damage import DamageStep
 
@@ -110,7 +110,7 @@ def test_rotated_problem_gives_rotated_solution(direct_bar):
         for o in base.obstacles
     ]
     turned = make(SMALL_BAR, obstacles=obstacles, before={"velocity": rot(base.before.velocity)}, solver={"starts": ["direct"]})
-    mesh = base.build_mesh()
+    mesh = build_mesh(base)
     p = discretize(turned, mesh=from_arrays(np.column_stack([-mesh.nodes[:, 1], mesh.nodes[:, 0]]), mesh.cells))
     best, _, _ = solve_problem(p, options_from(turned), starts=("direct",))
     U0, U1 = direct_bar.U_plus, best.U.reshape(-1, 2)

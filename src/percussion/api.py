@@ -16,6 +16,7 @@ from typing import Callable
 
 from . import scenario as _scenario
 from .discrete import discretize
+from .mesh import build_mesh
 from .result import Result
 from .scenario import Scenario, ScenarioError
 from .solver import Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
@@ -90,7 +91,7 @@ def solve(
     ``on_start``: called once the problem is built and the checkpoint read, before solving.
     Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
     """
-    mesh = scenario.build_mesh()
+    mesh = build_mesh(scenario)
     earlier = scenario.result_before_path()
     if earlier is not None:
         beta_before, U_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)

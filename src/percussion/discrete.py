@@ -12,8 +12,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import operators as op
-from .mesh import QuadMesh
-from .scenario import Material, Scenario, ScenarioError, contact_nodes, nodes_on_segment, validate_against_mesh
+from .mesh import QuadMesh, build_mesh, contact_nodes, nodes_on_segment, validate_against_mesh, velocity_before
+from .scenario import Material, Scenario, ScenarioError
 
 __all__ = ["DiscreteProblem", "discretize"]
 
@@ -75,7 +75,7 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     """Assemble every operator of ``scenario`` on ``mesh`` (built from the scenario if not
     given). ``beta_before`` (nodal, ``(n,)``) and ``U_before`` (nodal, ``(n, 2)``) replace
     the scenario's uniform damage and rigid velocity before the collision."""
-    mesh = scenario.build_mesh() if mesh is None else mesh
+    mesh = build_mesh(scenario) if mesh is None else mesh
     if mesh.unused_nodes.size:
         raise ScenarioError(
             f"{scenario.source}: the mesh has {mesh.unused_nodes.size} node(s) that no cell uses "
@@ -132,7 +132,7 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         raise ScenarioError("the damage before the collision must be a nodal field with values in [0, 1]")
 
     if U_before is None:
-        U_before = scenario.velocity_before(mesh)
+        U_before = velocity_before(scenario, mesh)
     U_before = np.asarray(U_before, dtype=float)
     if U_before.shape != (n, 2) or not np.all(np.isfinite(U_before)):
         raise ScenarioError(f"the velocity before the collision must be a finite nodal field of shape ({n}, 2)")

@@ -51,8 +51,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..mesh import QuadMesh
-from ..scenario import contact_nodes
+from ..mesh import QuadMesh, contact_nodes
 from .fragments import Fragment, cell_mean, find_fragments
 
 __all__ = ["classify", "damaged_zones", "fragment_motions", "REGIMES"]

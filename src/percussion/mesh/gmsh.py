@@ -1,4 +1,6 @@
-"""Meshes made with gmsh (stage 2 of the data flow, beside :mod:`percussion.mesh`).
+"""Meshes made with gmsh: one job, to mesh the annulus (ring) of a scenario.
+
+Holds :func:`annulus` and :func:`annulus_divisions`.
 
 :func:`annulus` meshes a ring with the gmsh Python API (the ``gmsh`` package), headless
 (no configuration files read, nothing printed) and deterministically: the ring is cut
@@ -15,7 +17,7 @@ import threading
 
 import numpy as np
 
-from .mesh import MeshError, QuadMesh
+from .quad import MeshError, QuadMesh
 
 __all__ = ["annulus", "annulus_divisions"]
 

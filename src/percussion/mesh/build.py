@@ -1,0 +1,52 @@
+"""A scenario on its mesh: one job, to build the scenario's mesh and its nodal state before.
+
+Holds :func:`build_mesh` (the rectangle, the gmsh annulus or the mesh file that the
+scenario's ``[geometry]`` and ``[mesh]`` name) and :func:`velocity_before` (the rigid
+velocity before the collision at the nodes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario.model import Scenario, ScenarioError
+from .gmsh import annulus
+from .quad import MeshError, QuadMesh, read, rectangle
+
+__all__ = ["build_mesh", "velocity_before"]
+
+
+def build_mesh(scenario: Scenario) -> QuadMesh:
+    """The mesh of the scenario's body; a mesh file is read relative to the scenario's folder."""
+    g = scenario.geometry
+    if g.kind == "rectangle":
+        nx, ny = scenario.mesh.divisions(g.length, g.height)
+        return rectangle(g.length, g.height, nx, ny, origin=g.origin)
+    if g.kind == "annulus":
+        return annulus(g.center, g.inner_radius, g.outer_radius, scenario.mesh.size)
+    if g.kind == "mesh":
+        path = Path(g.file)
+        if not path.is_absolute() and scenario.base_dir is not None:
+            path = scenario.base_dir / path
+        try:
+            return read(path)
+        except MeshError as exc:
+            raise MeshError(f"{scenario.source}: geometry.file = {g.file!r}: {exc}") from None
+    raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle', 'annulus' or 'mesh')")
+
+
+def velocity_before(scenario: Scenario, mesh: QuadMesh) -> np.ndarray:
+    """Nodal rigid velocity ``U-(x) = v + ω e_z × (x − x_c)`` of ``[before]``, shape ``(n, 2)``.
+
+    ``x_c = Σ_K |K| x̄_K / Σ_K |K|``: the mean of the cells' vertex averages ``x̄_K`` (the
+    mean of a cell's four corners) weighted by the cells' areas ``|K|``. It is the area
+    centroid of the body when every cell is a parallelogram, and close to it otherwise.
+    """
+    a = mesh.cell_areas
+    centroid = (a[:, None] * mesh.cell_centroids).sum(axis=0) / a.sum()
+    d = mesh.nodes - centroid
+    omega = scenario.before.angular_velocity
+    v = np.asarray(scenario.before.velocity, dtype=float)
+    return v[None, :] + omega * np.column_stack([-d[:, 1], d[:, 0]])

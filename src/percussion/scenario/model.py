@@ -1,0 +1,173 @@
+"""The scenario's data classes (stage 1 of the data flow): one job, to hold the checked input.
+
+Holds :class:`ScenarioError` and the frozen data classes :class:`Geometry`,
+:class:`MeshSpec`, :class:`Material`, :class:`Obstacle`, :class:`Clamp`,
+:class:`Percussion`, :class:`Before`, :class:`SolverSettings` and :class:`Scenario`,
+with the name lists :data:`STARTS` and :data:`VELOCITY_SOLVERS`. Nothing here reads a
+file or knows a mesh. Units are the paper's: N, mm, s (velocities in mm/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = [
+    "ScenarioError",
+    "Segment",
+    "Geometry",
+    "MeshSpec",
+    "Material",
+    "Obstacle",
+    "Clamp",
+    "Percussion",
+    "Before",
+    "STARTS",
+    "VELOCITY_SOLVERS",
+    "SolverSettings",
+    "Scenario",
+]
+
+Segment = tuple[tuple[float, float], tuple[float, float]]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file, the key and the rule."""
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The body: ``kind = "rectangle"`` (``length × height``, lower-left corner ``origin``),
+    ``"annulus"`` (ring of radii ``inner_radius < outer_radius`` about ``center``, meshed
+    with gmsh) or ``"mesh"`` (a quadrilateral mesh ``file``)."""
+
+    kind: str = "rectangle"
+    length: float | None = None
+    height: float | None = None
+    origin: tuple[float, float] = (0.0, 0.0)
+    file: str | None = None  # kind = "mesh": path relative to the scenario file
+    center: tuple[float, float] | None = None  # kind = "annulus"
+    inner_radius: float | None = None
+    outer_radius: float | None = None
+
+
+@dataclass(frozen=True)
+class MeshSpec:
+    """Rectangle: ``nx × ny`` cells, or an element size ``size`` (mm) from which
+    ``nx = round(length / size)``, ``ny = round(height / size)`` (halves rounded up, at
+    least 1). Annulus: the element size ``size``."""
+
+    nx: int | None = None
+    ny: int | None = None
+    size: float | None = None
+
+    def divisions(self, length: float, height: float) -> tuple[int, int]:
+        """``(nx, ny)`` of a ``length × height`` rectangle."""
+        if self.size is None:
+            return self.nx, self.ny
+        return max(1, math.floor(length / self.size + 0.5)), max(1, math.floor(height / self.size + 0.5))
+
+
+@dataclass(frozen=True)
+class Material:
+    """Paper eq. 14-15: density coefficient ``rho``, dissipation ``mu, lam`` with
+    exponents ``q`` (convex, in [1, 2]) and ``r`` (concave, in (0, 1)), damage
+    viscosity ``c``, damage diffusion ``k`` and cohesion ``w``."""
+
+    rho: float
+    mu: float
+    lam: float
+    r: float
+    q: float
+    c: float
+    k: float
+    w: float
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A flat rigid obstacle face: boundary nodes within ``gap`` of ``segment`` touch it.
+    ``normal`` is the obstacle's unit normal pointing toward the body (eq. 16: ``lambda_s``)."""
+
+    segment: Segment
+    normal: tuple[float, float]
+    lambda_s: float
+    gap: float = 0.0
+
+
+@dataclass(frozen=True)
+class Clamp:
+    """Boundary nodes on ``segment`` have ``U+ = 0``."""
+
+    segment: Segment
+
+
+@dataclass(frozen=True)
+class Percussion:
+    """External surface percussion (impulse per unit length of boundary) on ``segment``."""
+
+    segment: Segment
+    impulse: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Before:
+    """State before the collision: rigid velocity ``velocity + angular_velocity × (x − centroid)``
+    and uniform damage ``damage``; or, for successive collisions, ``from_result``: the
+    ``result.vtu`` of an earlier run on the same mesh (TOML key ``from``, relative to the
+    scenario file), whose ``β+`` is the damage before and, when ``from_velocity``, whose
+    ``U+`` is the velocity before."""
+
+    velocity: tuple[float, float] = (0.0, 0.0)
+    angular_velocity: float = 0.0
+    damage: float = 1.0
+    from_result: str | None = None
+    from_velocity: bool = False
+
+
+STARTS = ("continuation", "direct")
+VELOCITY_SOLVERS = ("interior-point", "clarabel")
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """``q_path``: the continuation in ``q``; ``tolerance``: relative change of ``J``
+    between outer iterations at which a stage stops; ``kkt_tolerance``: the KKT residual
+    the final stage must reach to be called converged; ``max_iterations``: outer
+    iterations of the final stage; ``starts``: the solver's starting paths
+    (``continuation`` along ``q_path``, ``direct`` at the final ``q``), the lowest ``J`` wins;
+    ``velocity_solver``: the solver of each velocity step, ``interior-point`` (the
+    structured method, Clarabel when it fails) or ``clarabel`` (the general conic solver)."""
+
+    q_path: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
+    tolerance: float = 1e-6
+    kkt_tolerance: float = 1e-4
+    max_iterations: int = 60
+    starts: tuple[str, ...] = STARTS
+    velocity_solver: str = "interior-point"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario: the body, its mesh, its material, what stops or strikes it,
+    its state before the collision and the solver settings."""
+
+    name: str
+    geometry: Geometry
+    mesh: MeshSpec
+    material: Material
+    obstacles: tuple[Obstacle, ...] = ()
+    clamped: tuple[Clamp, ...] = ()
+    percussions: tuple[Percussion, ...] = ()
+    before: Before = field(default_factory=Before)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    base_dir: Path | None = None  # folder of the TOML file, for relative paths
+    source: str = field(default="<dict>", compare=False)  # file name, for messages
+
+    def result_before_path(self) -> Path | None:
+        """The earlier ``result.vtu`` named by ``[before] from``, resolved against the scenario's folder."""
+        if self.before.from_result is None:
+            return None
+        path = Path(self.before.from_result)
+        return path if path.is_absolute() or self.base_dir is None else self.base_dir / path

@@ -1,0 +1,269 @@
+"""The scenario's schema: one job, to say which keys a scenario has and how each is read.
+
+Holds the converters of TOML values (``_float``, ``_point``, ``_segment``, ...), each of
+which checks its value's type and shape; the range rules; :class:`_Key` and
+:class:`_Section` and the table of sections :data:`_SECTIONS` (key name, converter,
+required or not, range, field of the data class); and the geometry kinds with the keys
+each requires or refuses. :mod:`.checks` applies it.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .messages import _Context, _entries, _is_bool, _leaf, _type_name, show
+from .model import (
+    STARTS,
+    VELOCITY_SOLVERS,
+    Before,
+    Clamp,
+    Geometry,
+    Material,
+    MeshSpec,
+    Obstacle,
+    Percussion,
+    ScenarioError,
+    Segment,
+    SolverSettings,
+)
+
+
+_Convert = Callable[[_Context, str, Any], Any]
+
+
+def _wrong_type(ctx: _Context, path: str, value: Any, expected: str) -> ScenarioError:
+    got = _type_name(value)
+    return ctx.error(path, f"{path} = {show(value)} has the wrong type: expected {expected}, got {got}")
+
+
+def _wrong_shape(ctx: _Context, path: str, value: Sequence, expected: str) -> ScenarioError:
+    got = _entries(len(value))
+    return ctx.error(path, f"{path} = {show(value)} has the wrong shape: expected {expected}, got {got}")
+
+
+def _string(ctx: _Context, path: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise _wrong_type(ctx, path, value, "a string")
+    return value
+
+
+def _float(ctx: _Context, path: str, value: Any) -> float:
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        raise _wrong_type(ctx, path, value, "a number")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise ctx.error(path, f"{path} = {show(value)} is not finite: {_leaf(path)} must be a finite number")
+    return x
+
+
+def _bool(ctx: _Context, path: str, value: Any) -> bool:
+    if not _is_bool(value):
+        raise _wrong_type(ctx, path, value, "true or false")
+    return bool(value)
+
+
+def _int(ctx: _Context, path: str, value: Any) -> int:
+    """An integer, or an integral float (``4.0``); never a boolean."""
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        raise _wrong_type(ctx, path, value, "an integer")
+    if not isinstance(value, numbers.Integral) and not float(value).is_integer():
+        raise _wrong_type(ctx, path, value, "an integer")
+    return int(value)
+
+
+def _point(ctx: _Context, path: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, "[x, y] (2 numbers)")
+    if len(value) != 2:
+        raise _wrong_shape(ctx, path, value, "[x, y] (2 numbers)")
+    return _float(ctx, f"{path}[0]", value[0]), _float(ctx, f"{path}[1]", value[1])
+
+
+def _unit_vector(ctx: _Context, path: str, value: Any) -> tuple[float, float]:
+    x, y = _point(ctx, path, value)
+    norm = math.hypot(x, y)
+    if norm == 0.0:
+        raise ctx.error(path, f"{path} = {show(value)} is the zero vector: {_leaf(path)} must be nonzero")
+    if abs(norm - 1.0) <= 4 * np.finfo(float).eps:  # already unit: keep it, so that loading is idempotent
+        return x, y
+    return x / norm, y / norm
+
+
+def _segment(ctx: _Context, path: str, value: Any) -> Segment:
+    expected = "[[x0, y0], [x1, y1]] (2 points)"
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, expected)
+    if len(value) != 2:
+        raise _wrong_shape(ctx, path, value, expected)
+    a, b = _point(ctx, f"{path}[0]", value[0]), _point(ctx, f"{path}[1]", value[1])
+    if a == b:
+        raise ctx.error(path, f"{path} = {show(value)} is degenerate: its two endpoints must be distinct")
+    return a, b
+
+
+def _floats(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, "an array of numbers")
+    if not value:
+        raise ctx.error(path, f"{path} = [] is empty: {_leaf(path)} needs at least one entry")
+    return tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+
+
+def _velocity_solver(ctx: _Context, path: str, value: Any) -> str:
+    name = _string(ctx, path, value)
+    if name not in VELOCITY_SOLVERS:
+        raise ctx.error(
+            path,
+            f"{path} = {show(name)} is not a known velocity solver: they are "
+            f"{', '.join(map(repr, VELOCITY_SOLVERS))}",
+        )
+    return name
+
+
+def _starts(ctx: _Context, path: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, (list, tuple)) or not value:
+        raise _wrong_type(ctx, path, value, f"a non-empty array of start names ({', '.join(map(repr, STARTS))})")
+    names = tuple(_string(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+    for i, name in enumerate(names):
+        if name not in STARTS:
+            raise ctx.error(
+                f"{path}[{i}]",
+                f"{path}[{i}] = {show(name)} is not a known start: starts are {', '.join(map(repr, STARTS))}",
+            )
+    return names
+
+
+# ----------------------------------------------------------------------------- schema
+
+_Rule = tuple[Callable[[Any], bool], str]
+_POSITIVE: _Rule = (lambda v: v > 0, "must be > 0")
+_NON_NEGATIVE: _Rule = (lambda v: v >= 0, "must be >= 0")
+_AT_LEAST_ONE: _Rule = (lambda v: v >= 1, "must be >= 1")
+_OPEN_UNIT: _Rule = (lambda v: 0 < v < 1, "must be in (0, 1)")
+_CLOSED_UNIT: _Rule = (lambda v: 0 <= v <= 1, "must be in [0, 1]")
+_EXPONENT_Q: _Rule = (lambda v: 1 <= v <= 2, "must be in [1, 2]")
+
+
+@dataclass(frozen=True)
+class _Key:
+    """One TOML key: how to convert it, whether it is required, its range, its field name."""
+
+    convert: _Convert
+    required: bool = False
+    rule: _Rule | None = None
+    attr: str | None = None
+
+
+@dataclass(frozen=True)
+class _Section:
+    """A TOML table (``[name]``) or array of tables (``[[name]]``) and its data class."""
+
+    cls: type
+    keys: dict[str, _Key]
+    array: bool = False
+    required: bool = False
+
+
+_SECTIONS: dict[str, _Section] = {
+    "geometry": _Section(
+        Geometry,
+        {
+            "kind": _Key(_string),
+            "length": _Key(_float, rule=_POSITIVE),
+            "height": _Key(_float, rule=_POSITIVE),
+            "origin": _Key(_point),
+            "file": _Key(_string),
+            "center": _Key(_point),
+            "inner_radius": _Key(_float, rule=_POSITIVE),
+            "outer_radius": _Key(_float, rule=_POSITIVE),
+        },
+        required=True,
+    ),
+    "mesh": _Section(
+        MeshSpec,
+        {
+            "nx": _Key(_int, rule=_AT_LEAST_ONE),
+            "ny": _Key(_int, rule=_AT_LEAST_ONE),
+            "size": _Key(_float, rule=_POSITIVE),
+        },
+    ),
+    "material": _Section(
+        Material,
+        {
+            "rho": _Key(_float, True, _POSITIVE),
+            "mu": _Key(_float, True, _NON_NEGATIVE),
+            "lambda": _Key(_float, True, _NON_NEGATIVE, attr="lam"),
+            "r": _Key(_float, True, _OPEN_UNIT),
+            "q": _Key(_float, True, _EXPONENT_Q),
+            "c": _Key(_float, True, _NON_NEGATIVE),
+            "k": _Key(_float, True, _NON_NEGATIVE),
+            "w": _Key(_float, True, _NON_NEGATIVE),
+        },
+        required=True,
+    ),
+    "obstacles": _Section(
+        Obstacle,
+        {
+            "segment": _Key(_segment, True),
+            "normal": _Key(_unit_vector, True),
+            "lambda_s": _Key(_float, True, _NON_NEGATIVE),
+            "gap": _Key(_float, rule=_NON_NEGATIVE),
+        },
+        array=True,
+    ),
+    "clamped": _Section(Clamp, {"segment": _Key(_segment, True)}, array=True),
+    "percussions": _Section(
+        Percussion, {"segment": _Key(_segment, True), "impulse": _Key(_point, True)}, array=True
+    ),
+    "before": _Section(
+        Before,
+        {
+            "velocity": _Key(_point),
+            "angular_velocity": _Key(_float),
+            "damage": _Key(_float, rule=_CLOSED_UNIT),
+            "from": _Key(_string, attr="from_result"),
+            "from_velocity": _Key(_bool),
+        },
+    ),
+    "solver": _Section(
+        SolverSettings,
+        {
+            "q_path": _Key(_floats),
+            "tolerance": _Key(_float, rule=_POSITIVE),
+            "kkt_tolerance": _Key(_float, rule=_POSITIVE),
+            "max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+            "starts": _Key(_starts),
+            "velocity_solver": _Key(_velocity_solver),
+        },
+    ),
+}
+_TOP_KEYS = ["name", *_SECTIONS]
+_KINDS = ("rectangle", "mesh", "annulus")
+# the keys each geometry kind requires (a rectangle also needs a mesh form, see _check_mesh_form)
+_REQUIRED = {
+    "rectangle": ("geometry.length", "geometry.height"),
+    "mesh": ("geometry.file",),
+    "annulus": ("geometry.center", "geometry.inner_radius", "geometry.outer_radius", "mesh.size"),
+}
+# the kinds that use each kind-specific key (any other kind refuses it)
+_USED_BY = {
+    "geometry.length": ("rectangle",),
+    "geometry.height": ("rectangle",),
+    "geometry.file": ("mesh",),
+    "geometry.center": ("annulus",),
+    "geometry.inner_radius": ("annulus",),
+    "geometry.outer_radius": ("annulus",),
+    "mesh.nx": ("rectangle",),
+    "mesh.ny": ("rectangle",),
+    "mesh.size": ("rectangle", "annulus"),
+}
+
