@@ -14,13 +14,15 @@ from percussion.functional import strain_rate_norm
 from percussion.solver import velocity as velocity_module
 from percussion.solver.interior_point import (
     IPMFailure,
+    IPMStatus,
     _jdet,
     _jordan,
     _jordan_solve,
     _max_step_soc,
     _NTScaling,
 )
-from percussion.solver.velocity import VelocityStep
+from percussion.solver.report import start_report
+from percussion.solver.velocity import VelocityRoute, VelocityStep
 
 
 def interior(rng, n):
@@ -119,7 +121,9 @@ def test_velocity_step_matches_clarabel(scenario, q, floor):
     tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * es)
     ours = step.solve_structured(beta, tangent)
     ref = step.solve_clarabel(beta, tangent)
-    assert ours.status.startswith(("Solved", "AlmostSolved")) and "interior-point" in ours.status
+    assert ours.route is VelocityRoute.INTERIOR_POINT and ours.status in (IPMStatus.SOLVED, IPMStatus.ALMOST_SOLVED)
+    # the residuals of the last iterate are reported and meet the merit asked for
+    assert ours.ip_iterations > 0 and max(ours.primal_residual, ours.dual_residual, ours.gap) <= 1e-6
     f_ours, f_ref = surrogate(step, ours.U, beta, tangent), surrogate(step, ref.U, beta, tangent)
     assert f_ours <= f_ref + 1e-9 * max(1.0, abs(f_ref))
     assert f_ours == pytest.approx(f_ref, rel=1e-8, abs=1e-9)
@@ -141,7 +145,10 @@ def test_a_failing_interior_point_falls_back_to_clarabel(monkeypatch):
     monkeypatch.setattr(velocity_module.VelocityStep, "solve_structured", fail)
     r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"]}))
     assert r.converged
-    assert all("after the interior point: forced" in rec["velocity_step"] for rec in r.history)
+    assert all(rec["velocity_route"] == VelocityRoute.CLARABEL_FALLBACK for rec in r.history)
+    assert all("the interior point failed: forced" in rec["velocity_note"] for rec in r.history)
+    report = r.starts[0]["report"]
+    assert report["degraded"] and report["routes"][VelocityRoute.CLARABEL_FALLBACK] == len(r.history)
     plain = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
     assert r.objective == plain.objective  # every step went to Clarabel
 
@@ -173,4 +180,9 @@ def test_a_stalled_step_that_raises_j_is_redone_by_clarabel():
              before={"velocity": [0.0, -1.0]}, solver={"q_path": [2.0, 1.01], "max_iterations": 30})
     r = solve(s)
     assert r.converged and r.kkt["total"] < 1e-4
-    assert any("after a stalled interior point raised J" in rec["velocity_step"] for rec in r.history)
+    redone = [rec for rec in r.history if rec["velocity_route"] == VelocityRoute.CLARABEL_REDO]
+    assert redone and all(rec["ip_iterations"] > 0 and rec["clarabel_iterations"] > 0 for rec in redone)
+    report = start_report(r.history)
+    assert report.degraded and report.routes[VelocityRoute.CLARABEL_REDO] == len(redone)
+    # the iteration count includes the discarded interior-point attempts
+    assert r.conic_iterations == report.ip_iterations + report.clarabel_iterations

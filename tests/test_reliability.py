@@ -34,7 +34,7 @@ from percussion.output.report import summary
 from percussion.scenario import to_toml
 from percussion.solver import SolverFailure, load_checkpoint
 from percussion.solver import velocity as velocity_module
-from percussion.solver.damage import DamageStep
+from percussion.solver.damage import DamageStatus, DamageStep
 
 # The 4000 x 200 mm bar on three supports, 20 x 2 cells, at 50 m/s: it breaks in 4
 # pieces in about 0.3 s (two starts).
@@ -334,12 +334,13 @@ def test_damage_step_returns_the_minimizer_of_its_box_qp(t, beta_before, c, k, w
     t = np.array(t)
     up = problem.beta_before
     start = np.random.default_rng(seed).uniform(0.0, 1.0, N_NODES) * up
-    beta = step.solve(t, q, start)
+    solution = step.solve(t, q, start)
+    beta = solution.beta
 
     H, l = step.H, step.linear_term(t, q)
     assert np.all(np.isfinite(beta))
-    # in the box up to rounding: the free nodes come from a linear solve, which can put
-    # them an ulp outside (DamageStep.solve does not clip its result)
+    assert solution.status is not DamageStatus.LIMIT
+    # in the box up to rounding (the result is clipped to the box)
     ulp = 4 * np.finfo(float).eps
     assert np.all(beta >= -ulp) and np.all(beta <= up * (1 + ulp) + ulp)
     # KKT of ½βᵀHβ + lᵀβ on 0 ≤ β ≤ β-, to a tolerance relative to the data

@@ -51,7 +51,7 @@ def test_damage_threshold_for_a_uniform_strain_rate():
     for t in [0.5 * threshold, 0.999 * threshold, 0.5 * (threshold + total), 1.001 * total, 3 * total]:
         # U + U- = 2 t x e_x: e = E((U + U-)/2) = t e_x⊗e_x, ||e|| = t
         U = (np.column_stack([2 * t * X[:, 0], np.zeros(len(X))]).ravel() - p.U_before)
-        beta = step.solve(np.linalg.norm(p.strain_rate_at(U), axis=1), q, p.beta_before.copy())
+        beta = step.solve(np.linalg.norm(p.strain_rate_at(U), axis=1), q, p.beta_before.copy()).beta
         expected = np.clip(1 + (w - mu / (2 * q) * t**q) / c, 0, 1)
         np.testing.assert_allclose(beta, expected, atol=1e-10)
         assert step.stationarity(beta, np.full(4 * p.mesh.n_cells, t), q) < 1e-12

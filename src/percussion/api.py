@@ -19,7 +19,7 @@ from .discrete import discretize
 from .mesh import build_mesh
 from .result import Result
 from .scenario import Scenario, ScenarioError
-from .solver import Checkpoint, ContinuationOptions, load_checkpoint, solve_problem
+from .solver import Checkpoint, SolverSettings, load_checkpoint, solve_problem
 
 __all__ = ["load", "solve", "options_from"]
 
@@ -61,14 +61,15 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
     return beta_before, U_before
 
 
-def options_from(scenario: Scenario) -> ContinuationOptions:
+def options_from(scenario: Scenario) -> SolverSettings:
     s = scenario.solver
-    return ContinuationOptions(
+    return SolverSettings(
         q_path=tuple(s.q_path),
         tolerance=s.tolerance,
         max_iterations=s.max_iterations,
         kkt_tolerance=s.kkt_tolerance,
         velocity_solver=s.velocity_solver,
+        starts=tuple(s.starts),
     )
 
 
@@ -99,14 +100,12 @@ def solve(
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
-    starts = tuple(scenario.solver.starts)
     if on_start is not None:
         on_start()
     t0 = time.perf_counter()
     best, outputs, failures = solve_problem(
         problem,
         options_from(scenario),
-        starts=starts,
         restart=restart,
         checkpoint_path=checkpoint,
         scenario_dict=scenario_dict,
@@ -134,7 +133,9 @@ def solve(
                 "converged": o.converged,
                 "kkt_residual": o.kkt["total"],
                 "iterations": o.iterations,
+                "conic_iterations": o.conic_iterations,
                 "wall_time_s": o.wall_time_s,
+                "report": o.report.to_dict(),
             }
             for o in outputs
         ]

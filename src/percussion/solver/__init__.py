@@ -28,21 +28,23 @@ from typing import Callable
 from threadpoolctl import threadpool_limits
 
 from ..discrete import DiscreteProblem
+from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
-from .continuation import ContinuationOptions, SolveOutput, SolverFailure, initial_state, run_continuation
+from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
+from .report import StartReport, describe_degraded
+from .settings import STARTS, SolverSettings
 
 __all__ = [
-    "STARTS",
     "Checkpoint",
     "CheckpointError",
-    "ContinuationOptions",
+    "SolverSettings",
     "SolveOutput",
     "SolverFailure",
+    "StartReport",
+    "describe_degraded",
     "load_checkpoint",
     "solve_problem",
 ]
-
-STARTS = ("continuation", "direct")
 
 
 def _start_path(name: str, q_path: tuple[float, ...]) -> tuple[float, ...]:
@@ -59,17 +61,17 @@ def _normalized(d):
 
 def solve_problem(
     problem: DiscreteProblem,
-    options: ContinuationOptions,
-    starts: tuple[str, ...] = STARTS,
+    settings: SolverSettings,
+    starts: tuple[str, ...] | None = None,
     restart: Checkpoint | None = None,
     checkpoint_path=None,
     scenario_dict: dict | None = None,
     progress: Callable[[dict], None] | None = None,
     workers: int | None = None,
 ) -> tuple[SolveOutput, list[SolveOutput], dict[str, str]]:
-    """Run every start (or resume from ``restart``); return the best, all the finished
-    ones, and the failure message of each start that broke down (the run fails only when
-    every start does).
+    """Run every start (``starts``, default ``settings.starts``) or resume from
+    ``restart``; return the best, all the finished ones, and the failure message of each
+    start that broke down (the run fails only when every start does).
 
     The starts are independent and run in parallel processes (``workers``, default: one
     per start up to the number of CPUs; ``workers = 1`` runs them one after the other in
@@ -78,13 +80,14 @@ def solve_problem(
 
     A checkpoint written to ``checkpoint_path`` after each outer iteration holds the
     starts in progress and the finished ones. Restarting from it with the same scenario
-    resumes exactly; with a changed scenario, the saved ``(U, β)`` of lowest ``J`` start
-    one new run (``"restart"``) along the part of the new ``q_path`` below the ``q``
-    reached (at least its last ``q``).
+    resumes exactly; with a changed scenario, the saved ``(U, β)`` of lowest ``J`` — every
+    saved state evaluated with the new problem's functional at its final ``q`` — start one
+    new run (``"restart"``) along the part of the new ``q_path`` below the ``q`` reached
+    (at least its last ``q``).
     """
     fingerprint = mesh_fingerprint(problem.mesh)
-    q_path = tuple(options.q_path)
-    names = list(dict.fromkeys(starts))
+    q_path = tuple(settings.q_path)
+    names = list(dict.fromkeys(settings.starts if starts is None else starts))
     if len(q_path) == 1 and "continuation" in names and "direct" in names:
         names.remove("direct")  # the same path twice
     for s in names:
@@ -104,11 +107,11 @@ def solve_problem(
             plan = dict(restart.running)
             names += [n for n in (*finished, *plan) if n not in names]  # e.g. an earlier "restart"
         else:
-            plan = {"restart": _continue_from(restart, q_path)}
+            plan = {"restart": _continue_from(restart, problem, settings)}
             names = ["restart"]
     for name in names:
         if name not in finished and name not in plan:
-            plan[name] = replace(initial_state(problem, options), q_path=_start_path(name, q_path))
+            plan[name] = replace(initial_state(problem, settings), q_path=_start_path(name, q_path))
 
     lock = threading.Lock()
     failures: dict[str, str] = {}
@@ -142,9 +145,9 @@ def solve_problem(
     # a daemonic process (a multiprocessing pool's worker, say) may not start processes
     if workers == 1 or len(todo) <= 1 or multiprocessing.current_process().daemon:
         for name in todo:
-            _run_start(name, problem, options, plan[name], lambda *event: handle(*event))
+            _run_start(name, problem, settings, plan[name], lambda *event: handle(*event))
     else:
-        _run_in_processes(todo, problem, options, plan, handle)
+        _run_in_processes(todo, problem, settings, plan, handle)
     outputs = [finished[n] for n in names if n in finished]
     if not outputs:
         raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
@@ -152,7 +155,7 @@ def solve_problem(
     return best, outputs, failures
 
 
-def _run_start(name: str, problem, options, state: SolverState, emit) -> None:
+def _run_start(name: str, problem, settings: SolverSettings, state: SolverState, emit) -> None:
     """Run one start, reporting through ``emit(kind, name, payload)``. BLAS runs on one
     thread: its products are small, and the result must not depend on the number of
     cores (a threaded BLAS sums in another order)."""
@@ -160,7 +163,7 @@ def _run_start(name: str, problem, options, state: SolverState, emit) -> None:
         with threadpool_limits(limits=1, user_api="blas"):
             out = run_continuation(
                 problem,
-                options,
+                settings,
                 state,
                 name=name,
                 on_iteration=lambda st: emit("state", name, copy.deepcopy(st)),
@@ -172,7 +175,7 @@ def _run_start(name: str, problem, options, state: SolverState, emit) -> None:
     emit("done", name, out)
 
 
-def _worker(name: str, problem, options, state: SolverState, events) -> None:
+def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events) -> None:
     """Body of a worker process: one start, its events sent to the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     parent = os.getppid()
@@ -183,19 +186,19 @@ def _worker(name: str, problem, options, state: SolverState, events) -> None:
         events.put((kind, name, payload))
 
     try:
-        _run_start(name, problem, options, state, emit)
+        _run_start(name, problem, settings, state, emit)
     except BaseException:  # a defect: its traceback goes to the parent
         events.put(("error", name, traceback.format_exc()))
 
 
-def _run_in_processes(todo, problem, options, plan, handle) -> None:
+def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle) -> None:
     """One worker process per start; this process handles their events until all end.
     On Ctrl-C (or any exception here) the workers are terminated: the checkpoint holds
     the last state each one reported."""
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
     events = ctx.Queue()
-    procs = {name: ctx.Process(target=_worker, args=(name, problem, options, plan[name], events), daemon=True) for name in todo}
+    procs = {name: ctx.Process(target=_worker, args=(name, problem, settings, plan[name], events), daemon=True) for name in todo}
     for proc in procs.values():
         proc.start()
     pending = set(todo)
@@ -221,13 +224,20 @@ def _run_in_processes(todo, problem, options, plan, handle) -> None:
         events.close()
 
 
-def _continue_from(restart: Checkpoint, q_path: tuple[float, ...]) -> SolverState:
-    """The state of lowest ``J`` in ``restart``, set to run the stages of ``q_path``
-    below the ``q`` it had reached."""
-    candidates = [(st.objective_previous, st.q, st.U, st.beta, st.floor) for st in restart.running.values()]
-    candidates += [(r["objective"], r["q"], r["U"], r["beta"], 0.0) for r in restart.finished.values()]
+def _continue_from(restart: Checkpoint, problem: DiscreteProblem, settings: SolverSettings) -> SolverState:
+    """The saved state of lowest ``J`` in ``restart``, set to run the stages of the new
+    ``q_path`` below the ``q`` it had reached, its tangent floor where it was (a finished
+    start: the new run's ``floor_min``).
+
+    The saved states are compared by the *new* problem's ``J`` at its final ``q``: a
+    running start's own ``J`` is at its stage's ``q`` and with the old parameters, a
+    finished one's at the old final ``q``; neither is comparable with the other."""
+    q_path = tuple(settings.q_path)
+    candidates = [(st.q, st.U, st.beta, st.floor) for st in restart.running.values()]
+    candidates += [(r["q"], r["U"], r["beta"], 0.0) for r in restart.finished.values()]
     if not candidates:
         raise CheckpointError("the checkpoint holds no solver state")
-    _, reached, U, beta, floor = min(candidates, key=lambda c: c[0])
-    path = tuple(q for q in q_path if q < reached - 1e-12) or (q_path[-1],)
-    return SolverState(U=U, beta=beta, q_path=path, floor=floor or ContinuationOptions.floor_min)
+    q_final = q_path[-1]
+    reached, U, beta, floor = min(candidates, key=lambda c: objective(problem, c[1], c[2], q_final))
+    path = tuple(q for q in q_path if q < reached - 1e-12) or (q_final,)
+    return SolverState(U=U, beta=beta, q_path=path, floor=floor or settings.floor_min)

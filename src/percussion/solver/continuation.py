@@ -10,9 +10,10 @@ solution, repeat
 until ``J`` stops decreasing (relative change ≤ ``tolerance``) and the KKT residual is
 small. Both steps decrease ``J`` once the floor is below every strain-rate norm in play
 (the tangent majorizes the concave term), so ``J`` is monotone in practice; the floor
-starts at ``1e-2 V/h̄`` and is divided by 10 each outer iteration down to ``1e-10 V/h̄``,
-which makes the undamaged zones come out rigid. After every outer iteration the state is
-written to a checkpoint.
+starts at ``floor_start`` (``1e-2 V/h̄``) and is multiplied by ``floor_factor`` (0.1)
+each outer iteration down to ``floor_min`` (``1e-10 V/h̄``), which makes the undamaged
+zones come out rigid. Every tolerance and limit is in :class:`SolverSettings`. After
+every outer iteration the state is written to a checkpoint.
 """
 
 from __future__ import annotations
@@ -27,24 +28,13 @@ from ..discrete import DiscreteProblem
 from ..functional import objective, strain_rate_norm
 from .checkpoint import SolverState
 from .damage import DamageStep
+from .interior_point import IPMStatus
 from .kkt import kkt_residual
-from .velocity import SolverFailure, VelocityStep
+from .report import StartReport, start_report
+from .settings import SolverSettings
+from .velocity import SolverFailure, VelocityRoute, VelocityStep
 
-__all__ = ["ContinuationOptions", "SolveOutput", "initial_state", "run_continuation", "SolverFailure"]
-
-
-@dataclass(frozen=True)
-class ContinuationOptions:
-    q_path: tuple[float, ...]
-    tolerance: float = 1e-6  # relative change of J between outer iterations (final stage)
-    stage_tolerance: float = 1e-3  # the same for the intermediate stages
-    kkt_tolerance: float = 1e-3  # the final KKT residual asked for
-    max_iterations: int = 60  # outer iterations of the final stage
-    stage_max_iterations: int = 5  # outer iterations of each intermediate stage
-    floor_start: float = 1e-2  # tangent floor, in units of V/h̄
-    floor_min: float = 1e-10
-    floor_factor: float = 0.1
-    velocity_solver: str = "interior-point"  # or "clarabel" (see VelocityStep)
+__all__ = ["SolveOutput", "initial_state", "run_continuation", "SolverFailure"]
 
 
 @dataclass
@@ -62,35 +52,36 @@ class SolveOutput:
     kkt: dict
     converged: bool
     iterations: int  # outer iterations, all stages
-    conic_iterations: int
+    conic_iterations: int  # interior-point factorizations and Clarabel iterations, all steps
     wall_time_s: float
     history: list
 
+    @property
+    def report(self) -> StartReport:
+        """Counts of each velocity-step route and of the degraded steps."""
+        return start_report(self.history)
 
-def initial_state(problem: DiscreteProblem, options: ContinuationOptions) -> SolverState:
+
+def initial_state(problem: DiscreteProblem, settings: SolverSettings) -> SolverState:
     """Start at ``U = U-`` (so ``e = E(U-)``) and ``β = β-``."""
     return SolverState(
         U=problem.U_before.copy(),
         beta=problem.beta_before.copy(),
-        q_path=tuple(options.q_path),
-        floor=options.floor_start,
+        q_path=tuple(settings.q_path),
+        floor=settings.floor_start,
     )
 
 
 Progress = Callable[[dict], None]
 
-# inner tolerance of the velocity steps that only have to point the outer iteration the
-# right way (the floor still falling, or an intermediate stage); the final ones use the
-# step's own (1e-9)
-ROUGH_TOLERANCE = 1e-6
-# a relative rise of J after a stalled ("AlmostSolved") interior-point step beyond which
-# the step is redone by Clarabel; rounding-level rises at the end of a run are 1e-7–4e-6
-JUMP = 1e-3
+
+def _finite_or_none(x: float):
+    return float(x) if np.isfinite(x) else None
 
 
 def run_continuation(
     problem: DiscreteProblem,
-    options: ContinuationOptions,
+    settings: SolverSettings,
     state: SolverState,
     name: str = "continuation",
     on_iteration: Callable[[SolverState], None] | None = None,
@@ -99,10 +90,15 @@ def run_continuation(
     """Run (or resume) the continuation from ``state`` to the end of ``state.q_path``.
 
     ``on_iteration(state)`` is called after every outer iteration (to write a
-    checkpoint); ``progress(record)`` receives each iteration's diagnostics."""
+    checkpoint); ``progress(record)`` receives each iteration's diagnostics: the record
+    also appended to the history (stage, ``q``, ``J``, its relative change, KKT residual,
+    floor, the velocity step's route, status, iterations and last residuals, the damage
+    step's status)."""
     t0 = time.perf_counter() - state.elapsed_s
-    damage = DamageStep(problem)
+    damage = DamageStep(problem, settings.damage)
     es = problem.velocity_scale() / problem.mesh.h
+    # the floor only matters for the concave term: without it (λ = 0) it is reached
+    no_floor = problem.material.lam == 0
     while state.stage < len(state.q_path):
         final = state.stage == len(state.q_path) - 1
         if state.stage_done:
@@ -113,9 +109,9 @@ def run_continuation(
             state.objective_previous = float("inf")
             continue
         q = state.q
-        tol = options.tolerance if final else max(options.tolerance, options.stage_tolerance)
-        limit = options.max_iterations if final else options.stage_max_iterations
-        step = VelocityStep(problem, q, method=options.velocity_solver)
+        tol = settings.tolerance if final else max(settings.tolerance, settings.stage_tolerance)
+        limit = settings.max_iterations if final else settings.stage_max_iterations
+        step = VelocityStep(problem, q, settings)
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
@@ -125,21 +121,28 @@ def run_continuation(
                 warm = (state.cone_duals, state.inequality_duals) if state.iteration > 0 and state.cone_duals is not None else None
                 # while the floor still falls, or before the final stage, the step only
                 # has to point the outer iteration the right way: a looser inner tolerance
-                exact = final and (state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0)
-                sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=None if exact else ROUGH_TOLERANCE)
-                U_new, beta_new, J = _damage_and_objective(problem, damage, sol, q, beta)
-                if sol.status.startswith("AlmostSolved") and J - state.objective_previous > JUMP * abs(state.objective_previous):
+                exact = final and (_at_floor(state.floor, settings) or no_floor)
+                tol_ip = None if exact else settings.interior_point.rough_tolerance
+                sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=tol_ip)
+                U_new, dmg, J = _damage_and_objective(problem, damage, sol, q, beta)
+                if (
+                    sol.route is VelocityRoute.INTERIOR_POINT
+                    and sol.status is IPMStatus.ALMOST_SOLVED
+                    and J - state.objective_previous > settings.jump * abs(state.objective_previous)
+                ):
                     # the interior point stalled at its reduced tolerance and J jumped up
                     # (seen when the strain-rate costs dwarf the kinetic ones): redo the
-                    # step with Clarabel
-                    sol = step.solve_clarabel(beta, tangent)
-                    sol.status = f"{sol.status} (Clarabel, after a stalled interior point raised J)"
-                    U_new, beta_new, J = _damage_and_objective(problem, damage, sol, q, beta)
+                    # step with Clarabel, keeping the count of the discarded iterations
+                    stalled = sol
+                    sol = step.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_REDO)
+                    sol.ip_iterations = stalled.ip_iterations
+                    sol.note = f"an almost-solved interior point raised J by {(J - state.objective_previous) / abs(state.objective_previous):.1e}"
+                    U_new, dmg, J = _damage_and_objective(problem, damage, sol, q, beta)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
-            U, beta = U_new, beta_new
+            U, beta = U_new, dmg.beta
             _check_finite(where, U, beta, J)
-            kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage)
+            kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
             change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
             state.iteration += 1
             record = {
@@ -149,21 +152,29 @@ def run_continuation(
                 "objective": J,
                 "relative_change": float(change) if np.isfinite(change) else None,
                 "kkt": kkt["total"],
-                "conic_iterations": sol.iterations,
-                "velocity_step": sol.status,
                 "floor": state.floor,
+                "velocity_route": sol.route.value,
+                "velocity_status": sol.status.value,
+                "conic_iterations": sol.iterations,
+                "ip_iterations": sol.ip_iterations,
+                "clarabel_iterations": sol.clarabel_iterations,
+                "primal_residual": _finite_or_none(sol.primal_residual),
+                "dual_residual": _finite_or_none(sol.dual_residual),
+                "gap": _finite_or_none(sol.gap),
+                "velocity_note": sol.note,
+                "damage_status": dmg.status.value,
+                "damage_iterations": dmg.iterations,
                 "time_s": time.perf_counter() - t0,
             }
-            # the floor only matters for the concave term: without it (λ = 0) it is reached
-            at_floor = state.floor <= options.floor_min * (1 + 1e-9) or problem.material.lam == 0
-            done = at_floor and change <= tol and (not final or kkt["total"] <= options.kkt_tolerance)
+            at_floor = _at_floor(state.floor, settings) or no_floor
+            done = at_floor and change <= tol and (not final or kkt["total"] <= settings.kkt_tolerance)
             # a fixed point of the (deterministic) iteration: more iterations repeat it exactly
             stuck = at_floor and np.array_equal(U, state.U) and np.array_equal(beta, state.beta)
             state.U, state.beta = U, beta
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
             state.cone_duals, state.inequality_duals = sol.duals if sol.duals is not None else (None, None)
             state.kkt, state.objective_previous = kkt, J
-            state.floor = max(state.floor * options.floor_factor, options.floor_min)
+            state.floor = max(state.floor * settings.floor_factor, settings.floor_min)
             state.converged = bool(done and final)
             state.stage_done = done or stuck or (not final and state.iteration >= limit)
             state.history.append(record)
@@ -195,10 +206,15 @@ def run_continuation(
     )
 
 
+def _at_floor(floor: float, settings: SolverSettings) -> bool:
+    """The tangent floor has reached its minimum (to rounding)."""
+    return floor <= settings.floor_min * (1 + 1e-9)
+
+
 def _damage_and_objective(problem, damage, sol, q, beta):
     """The damage step after the velocity step ``sol`` (from ``beta``), and ``J`` there."""
-    beta_new = damage.solve(strain_rate_norm(problem, sol.U), q, beta)
-    return sol.U, beta_new, objective(problem, sol.U, beta_new, q)
+    dmg = damage.solve(strain_rate_norm(problem, sol.U), q, beta)
+    return sol.U, dmg, objective(problem, sol.U, dmg.beta, q)
 
 
 def _check_finite(where: str, U, beta, J) -> None:

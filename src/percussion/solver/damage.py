@@ -15,13 +15,36 @@ which terminates with the exact solution once the active sets repeat.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from enum import StrEnum
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..discrete import DiscreteProblem
+from .settings import DamageSettings
 
-__all__ = ["DamageStep"]
+__all__ = ["DamageStep", "DamageSolution", "DamageStatus"]
+
+
+class DamageStatus(StrEnum):
+    """How a damage step ended."""
+
+    EXACT = "exact"  # the active-set method terminated (active sets repeated)
+    PROJECTED_NEWTON = "projected newton"  # its result was not stationary; the fallback was
+    LIMIT = "limit"  # both hit their iteration limits short of stationarity
+
+
+@dataclass
+class DamageSolution:
+    """``β+`` of a damage step; ``iterations``: active-set iterations plus fallback ones;
+    ``stationarity``: the projected step at ``β+`` (see :meth:`DamageStep.stationarity`)."""
+
+    beta: np.ndarray
+    status: DamageStatus
+    iterations: int
+    stationarity: float
 
 
 class DamageStep:
@@ -32,8 +55,9 @@ class DamageStep:
     ``Hδ + g0``, ``g0 = Hβ- + l = 2k Kβ β- − 2w Mβ 1 + Nᵀ W (μ/q)||e||^q``, has no
     cancellation between the large ``c`` terms: the step stays exact for any ``c``."""
 
-    def __init__(self, problem: DiscreteProblem) -> None:
+    def __init__(self, problem: DiscreteProblem, settings: DamageSettings | None = None) -> None:
         self.problem = problem
+        self.settings = settings or DamageSettings()
         mat = problem.material
         self.H = (2.0 * (mat.c * problem.damage_mass + mat.k * problem.damage_stiffness)).tocsr()
         self.diag = self.H.diagonal()
@@ -61,15 +85,19 @@ class DamageStep:
             trial = np.where(self.diag > 0, beta - g / self.diag, np.where(g > 0, -np.inf, np.inf))
         return float(np.abs(beta - np.clip(trial, 0.0, self.upper)).max(initial=0.0))
 
-    def solve(self, strain_norm: np.ndarray, q: float, beta0: np.ndarray, max_iter: int = 100) -> np.ndarray:
+    def solve(self, strain_norm: np.ndarray, q: float, beta0: np.ndarray) -> DamageSolution:
         """The exact minimizer of ``Jβ`` on ``0 ≤ β ≤ β-`` (``beta0`` is the starting guess)."""
+        st = self.settings
         g0 = self._drive(strain_norm, q) + self.g0_const
         lo, up = -self.upper, np.zeros_like(self.upper)  # bounds of δ = β − β-
         if not np.any(self.diag > 0):  # c = k = 0: linear problem, bang-bang solution
-            return self.upper + np.where(g0 < 0, up, lo)
+            beta = self.upper + np.where(g0 < 0, up, lo)
+            return DamageSolution(beta, DamageStatus.EXACT, 0, self.stationarity(beta, strain_norm, q))
         delta = np.clip(beta0 - self.upper, lo, up)
         seen = set()
-        for _ in range(max_iter):
+        iterations = 0
+        for _ in range(st.max_active_set_iterations):
+            iterations += 1
             trial = delta - (self.H @ delta + g0) / self.diag
             at_lo = trial <= lo
             at_up = (trial >= up) & ~at_lo
@@ -82,23 +110,32 @@ class DamageStep:
             if np.any(free):
                 rhs = -(g0[free] + self.H[free][:, ~free] @ delta[~free])
                 delta[free] = spla.spsolve(self.H[free][:, free].tocsc(), rhs)
-        beta = self.upper + delta
-        if self.stationarity(beta, strain_norm, q) > 1e-9:
-            beta = self.upper + _projected_newton(self.H, g0, lo, up, np.clip(delta, lo, up))
-        return np.clip(beta, 0.0, self.upper)
+        status = DamageStatus.EXACT
+        if self.stationarity(self.upper + delta, strain_norm, q) > st.stationarity:
+            delta, more = _projected_newton(self.H, g0, lo, up, np.clip(delta, lo, up), st)
+            iterations += more
+            status = DamageStatus.PROJECTED_NEWTON
+        beta = np.clip(self.upper + delta, 0.0, self.upper)
+        stationarity = self.stationarity(beta, strain_norm, q)
+        if stationarity > st.stationarity:
+            status = DamageStatus.LIMIT
+        return DamageSolution(beta, status, iterations, stationarity)
 
 
-def _projected_newton(H: sp.csr_matrix, l: np.ndarray, lo: np.ndarray, up: np.ndarray, x: np.ndarray) -> np.ndarray:
+def _projected_newton(H: sp.csr_matrix, l: np.ndarray, lo: np.ndarray, up: np.ndarray, x: np.ndarray, settings: DamageSettings):
     """Fallback when the active sets cycle: minimize ``½xᵀHx + lᵀx`` on ``[lo, up]`` by
     projected gradient steps with exact line search, each followed by a Newton solve on
-    the free set, until the projected gradient vanishes (to 1e-12 relative)."""
+    the free set, until the projected gradient vanishes (``settings.projected_tolerance``
+    relative to ``1 + max |l|``). Returns the point and the iterations made."""
     d = H.diagonal()
-    for _ in range(1000):
+    iterations = 0
+    for _ in range(settings.max_projected_iterations):
         g = H @ x + l
         free = ~(((x <= lo) & (g > 0)) | ((x >= up) & (g < 0)))
         pg = np.where(free, g, 0.0)
-        if np.abs(pg).max(initial=0.0) <= 1e-12 * (1 + np.abs(l).max()):
+        if np.abs(pg).max(initial=0.0) <= settings.projected_tolerance * (1 + np.abs(l).max()):
             break
+        iterations += 1
         step = -pg / d
         curv = step @ (H @ step)
         alpha = -(pg @ step) / curv if curv > 0 else 1.0
@@ -110,4 +147,4 @@ def _projected_newton(H: sp.csr_matrix, l: np.ndarray, lo: np.ndarray, up: np.nd
             xf = np.clip(xf, lo, up)
             if 0.5 * xf @ (H @ xf) + l @ xf <= 0.5 * x @ (H @ x) + l @ x:
                 x = xf
-    return x
+    return x, iterations

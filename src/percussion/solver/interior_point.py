@@ -33,22 +33,31 @@ solver's, so the caller turns them into stresses, pressures and reactions unchan
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult"]
+from .settings import InteriorPointSettings
 
-_REFINE = 1  # rounds of iterative refinement of the corrector
-_RIGID = 1e-11  # scaled strain-rate norm below which a point counts as rigid
-_ALMOST = 1e-6  # accepted when the iteration stalls (cf. Clarabel's reduced tolerances)
-_BALANCE = 100.0  # re-centre when the residual exceeds the relative gap this much ...
-_SIGMA_MIN = 0.1  # ... with at least this centring parameter
+__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
+
+
+class IPMStatus(StrEnum):
+    """How an interior-point solve ended (a failure raises :class:`IPMFailure`)."""
+
+    SOLVED = "solved"  # merit below the tolerance asked for
+    ALMOST_SOLVED = "almost solved"  # stalled below almost_tolerance: the best iterate
 
 
 class IPMFailure(RuntimeError):
-    """The interior-point iteration did not converge (or produced non-finite values)."""
+    """The interior-point iteration did not converge (or produced non-finite values);
+    ``iterations`` is the number of factorizations it made before giving up."""
+
+    def __init__(self, message: str, iterations: int = 0) -> None:
+        super().__init__(message)
+        self.iterations = iterations
 
 
 @dataclass
@@ -73,18 +82,26 @@ class ConeQP:
     node_dofs: np.ndarray  # (nc, 2)
     clamped: np.ndarray  # (n,) bool
     q: float
-    offset: float = 0.0  # constant of the objective (sets the scale of the gap test)
 
 
 @dataclass
 class IPMResult:
+    """The point returned and how it was reached. ``iterations`` counts every Newton
+    system factored (one per iteration), including those after the best iterate when a
+    stalled solve returns it; the residuals are those of the point returned: primal
+    (the inequalities' slack equation), dual (momentum and t-stationarity), each relative
+    to the terms it balances, and the gap relative to ``max(1, |objective|)``."""
+
     x: np.ndarray
     t: np.ndarray
     z: np.ndarray  # (ng, 4) cone duals (point-major, as a conic solver returns them)
     y: np.ndarray  # (m + nc,) inequality duals
     iterations: int
     objective: float
-    status: str
+    status: IPMStatus
+    primal_residual: float
+    dual_residual: float
+    gap: float
 
 
 # ---------------------------------------------------------------- second-order cone algebra
@@ -269,10 +286,12 @@ class _ReducedSystem:
 class ConeQPSolver:
     """Mehrotra predictor–corrector for one :class:`ConeQP`; everything that does not
     depend on the costs ``(a, b)`` (operators in the order used, ``E_gᵀE_g``, the
-    symbolic factorization) is prepared once and reused by every :meth:`solve`."""
+    symbolic factorization) is prepared once and reused by every :meth:`solve`.
+    Every tolerance and limit is in ``settings`` (:class:`InteriorPointSettings`)."""
 
-    def __init__(self, qp: ConeQP) -> None:
+    def __init__(self, qp: ConeQP, settings: InteriorPointSettings | None = None) -> None:
         self.qp = qp
+        self.settings = settings or InteriorPointSettings()
         ng = qp.f.shape[0]
         self.ng, self.n_cell = ng, qp.cell_dofs.shape[0]
         # E with component-major rows: (E x) reshaped to (3, ng) without a copy
@@ -299,22 +318,20 @@ class ConeQPSolver:
         a: np.ndarray,
         b: np.ndarray,
         x0: np.ndarray,
-        tol: float = 1e-9,
-        max_iterations: int = 100,
-        step_fraction: float = 0.99,
-        t_shift: float = 0.01,
+        tol: float | None = None,
         warm: tuple[np.ndarray, np.ndarray] | None = None,
-        warm_shift: float = 1e-3,
     ) -> IPMResult:
         """Minimize with ``φ_g(t) = a_g t + b_g t^q`` from the primal guess ``x0`` (any
-        point: the inequalities may be violated there). The cone variables start at
-        ``t = ||E x0 + f|| + t_shift``, the slacks at ``max(G x0 + h, 0) + t_shift``.
+        point: the inequalities may be violated there) to the merit ``tol`` (default
+        ``settings.tolerance``). The cone variables start at
+        ``t = ||E x0 + f|| + cold_shift``, the slacks at ``max(G x0 + h, 0) + cold_shift``.
 
         ``warm = (z, y)``, the duals of a neighbouring problem (the previous outer
         iteration's), starts the duals there, pushed inside their cones, and the primal
         cone and slack variables ``warm_shift`` from the boundary: the barrier then starts
         near the end of the previous solve instead of at its beginning."""
-        qp, ng, m = self.qp, self.ng, self.n_cell
+        qp, ng, m, st = self.qp, self.ng, self.n_cell, self.settings
+        tol = st.tolerance if tol is None else tol
         q = qp.q
         smooth = q > 1.0
         free = self.free
@@ -332,24 +349,30 @@ class ConeQPSolver:
         x = np.where(free, x0, 0.0)
         e = self.strain(x)
         s = np.empty((4, ng))
-        s[0] = np.sqrt(_dot(e, e)) + t_shift
+        s[0] = np.sqrt(_dot(e, e)) + st.cold_shift
         s[1:] = e
         z = np.zeros((4, ng))
         z[0] = dphi(s[0])
-        z[0] = np.maximum(z[0], 1e-3 * max(float(np.mean(z[0])), 1e-300))
-        sl = np.maximum(G @ x + qp.h, 0.0) + t_shift
+        z[0] = np.maximum(z[0], st.cold_dual_floor * max(float(np.mean(z[0])), 1e-300))
+        sl = np.maximum(G @ x + qp.h, 0.0) + st.cold_shift
         y = float(np.mean(s[0] * z[0])) / sl
         if warm is not None:
             z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
             scale = float(np.mean(np.abs(z_w[0])))
-            s[0] = np.sqrt(_dot(e, e)) + warm_shift
+            s[0] = np.sqrt(_dot(e, e)) + st.warm_shift
             z = z_w.copy()
-            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(_dot(z_w[1:], z_w[1:]))) + warm_shift * scale
-            sl = np.maximum(G @ x + qp.h, 0.0) + warm_shift
-            y = np.maximum(y_w, 0.0) + warm_shift * scale
+            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(_dot(z_w[1:], z_w[1:]))) + st.warm_shift * scale
+            sl = np.maximum(G @ x + qp.h, 0.0) + st.warm_shift
+            y = np.maximum(y_w, 0.0) + st.warm_shift * scale
         nu = ng + qp.h.size
-        status, history, best = "MaxIterations", [], None
-        for it in range(1, max_iterations + 1):
+        status, history, best, factorizations = None, [], None, 0
+
+        def stalled() -> IPMResult:
+            """The best iterate, returned when the iteration stalled below almost_tolerance."""
+            _, x_b, t_b, z_b, y_b, obj_b, parts = best
+            return IPMResult(x_b, t_b, np.ascontiguousarray(z_b.T), y_b, factorizations, obj_b, IPMStatus.ALMOST_SOLVED, *parts)
+
+        for it in range(1, st.max_iterations + 2):
             t = s[0]
             Px, Gx, Gy = qp.P @ x, G @ x, GT @ y
             r_x = Px + qp.c - ET @ z[1:].ravel() - Gy
@@ -361,33 +384,32 @@ class ConeQPSolver:
             # meets the t-stationarity exactly wherever the cone allows. At a point going
             # rigid (t -> 0) the exact condition is ||z1|| ≤ φ'(0+) = a (q > 1), but along
             # the way φ'(t) − a = q b t^(q−1) ≈ 0.8 q b even at t = 1e-12 for q = 1.01:
-            # it cannot be met in floating point. Points with t ≤ RIGID (in units of the
-            # strain-rate scale) count as rigid, as in the KKT check of the solution.
+            # it cannot be met in floating point. Points with t ≤ settings.rigid count as
+            # rigid here (a threshold of the method, far below the KKT check's).
             z_chk = z.copy()
             z_chk[0] = np.maximum(dphi(t), np.sqrt(_dot(z[1:], z[1:])))
-            r_t_chk = np.where(t > _RIGID, dphi(t) - z_chk[0], 0.0)
+            r_t_chk = np.where(t > st.rigid, dphi(t) - z_chk[0], 0.0)
             # residuals relative to the terms they balance (as a conic solver measures them)
-            res = max(
-                _rel(r_x, 1.0, qp.c, Px, ET @ z_chk[1:].ravel(), Gy),
-                _rel(r_t_chk, 1.0, z_chk[0]),
-                _rel(r_l, 1.0, qp.h, Gx, sl),
-            )
+            dual = max(_rel(r_x, 1.0, qp.c, Px, ET @ z_chk[1:].ravel(), Gy), _rel(r_t_chk, 1.0, z_chk[0]))
+            primal = _rel(r_l, 1.0, qp.h, Gx, sl)
             gap_chk = float(np.vdot(s, z_chk) + sl @ y)
             gap = float(np.vdot(s, z) + sl @ y)
+            res = max(primal, dual)
             if not (np.isfinite(res) and np.isfinite(gap)):
-                raise IPMFailure(f"non-finite residual at iteration {it}")
+                raise IPMFailure(f"non-finite residual at iteration {it}", factorizations)
             gap_rel = gap_chk / max(1.0, abs(objective))
             merit = max(res, gap_rel)
             history.append(merit)
+            parts = (primal, dual, gap_rel)
             if merit <= tol:
-                status, z = "Solved", z_chk
+                status = IPMStatus.SOLVED
                 break
             if best is None or merit < best[0]:
-                best = (merit, x, s[0].copy(), z_chk, y, objective, it)
-            if len(history) > 6 and merit <= _ALMOST and history[-6] <= 2.0 * merit:
-                status = "AlmostSolved"  # stalled at the limit of the arithmetic: the best iterate
-                _, x, t_best, z, y, objective, it = best
-                s[0] = t_best
+                best = (merit, x, s[0].copy(), z_chk, y, objective, parts)
+            w_ = st.stall_window
+            if len(history) > w_ and merit <= st.almost_tolerance and history[-w_] <= 2.0 * merit:
+                return stalled()  # at the limit of the arithmetic
+            if factorizations == st.max_iterations:
                 break
             mu = gap / nu
             nt = _NTScaling(s, z)
@@ -405,6 +427,7 @@ class ConeQPSolver:
             K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
             K_cell += D[:m, None, None] * self.GG_cell
             self.system.factorize(K_cell, D[m:, None, None] * self.GG_node)
+            factorizations += 1
 
             def newton(R1, R2, R3, R4, R5):
                 """The Newton system, rows: momentum ``PΔx − EᵀΔz1 − GᵀΔy = R1``; t
@@ -416,7 +439,7 @@ class ConeQPSolver:
                 rhs[~free] = 0.0
                 dx = self.system.solve(rhs)
                 if not np.all(np.isfinite(dx)):
-                    raise IPMFailure(f"the reduced Newton system is singular at iteration {it}")
+                    raise IPMFailure(f"the reduced Newton system is singular at iteration {it}", factorizations)
                 de = (E @ dx).reshape(3, ng)
                 ds = np.empty_like(s)
                 ds[0] = (R2 + u[0] - _dot(H_e0, de)) / kappa
@@ -453,29 +476,26 @@ class ConeQPSolver:
             alpha = min(1.0, step_length(ds, dz, dsl, dy))
             gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
             sigma = min(1.0, max(0.0, gap_aff / gap)) ** 3
-            if res > _BALANCE * gap_rel:
+            if res > st.balance * gap_rel:
                 # the residual lags far behind the complementarity: re-centre rather than
                 # let μ run to zero ahead of feasibility
-                sigma = max(sigma, _SIGMA_MIN)
+                sigma = max(sigma, st.sigma_min)
             rc = -lamlam - _jordan(nt.apply_inverse(ds), nt.apply(dz))
             rc[0] += sigma * mu
             rc_l = -sl * y - dsl * dy + sigma * mu
-            dx, ds, dz, dsl, dy = direction(rc, rc_l, _REFINE)
-            alpha = min(1.0, step_fraction * step_length(ds, dz, dsl, dy))
+            dx, ds, dz, dsl, dy = direction(rc, rc_l, st.refinement)
+            alpha = min(1.0, st.step_fraction * step_length(ds, dz, dsl, dy))
             # rounding can put a point just outside a cone whose boundary it approaches:
             # shorten the step until every cone variable is strictly inside
-            for _ in range(30):
+            for _ in range(st.backtrack_tries):
                 s_new, z_new = s + alpha * ds, z + alpha * dz
                 if _strictly_inside(s_new) and _strictly_inside(z_new):
                     break
-                alpha *= 0.8
+                alpha *= st.backtrack_factor
             else:
-                if best[0] <= _ALMOST:
-                    status = "AlmostSolved"
-                    _, x, t_best, z, y, objective, it = best
-                    s[0] = t_best
-                    break
-                raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}")
+                if best[0] <= st.almost_tolerance:
+                    return stalled()
+                raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}", factorizations)
             x = x + alpha * dx
             s, z = s_new, z_new
             sl = sl + alpha * dsl
@@ -485,8 +505,10 @@ class ConeQPSolver:
                 # keeping half of z's distance to the boundary; see the note on z_chk)
                 nz1 = np.sqrt(_dot(z[1:], z[1:]))
                 z0 = np.maximum(dphi(s[0]), nz1 + 0.5 * (z[0] - nz1))
-                safe = z0 - nz1 > 1e-8 * z0  # not where rounding would put z on the boundary
+                safe = z0 - nz1 > st.boundary_margin * z0  # not where rounding would put z on the boundary
                 z[0, safe] = z0[safe]
-        if status == "MaxIterations":
-            raise IPMFailure(f"no convergence in {max_iterations} iterations (residual {res:.1e}, gap {gap:.1e})")
-        return IPMResult(x=x, t=s[0].copy(), z=np.ascontiguousarray(z.T), y=y, iterations=it - 1, objective=objective, status=status)
+        if status is None:
+            raise IPMFailure(
+                f"no convergence in {st.max_iterations} iterations (residual {res:.1e}, gap {gap_rel:.1e})", factorizations
+            )
+        return IPMResult(x, s[0].copy(), np.ascontiguousarray(z_chk.T), y, factorizations, objective, status, *parts)

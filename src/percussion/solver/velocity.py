@@ -25,6 +25,7 @@ pressure ``p ≥ 0`` (eq. 22) and the nodal contact reaction ``r_N ≥ 0`` (eq. 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import clarabel
 import numpy as np
@@ -32,46 +33,68 @@ import scipy.sparse as sp
 
 from .. import operators as op
 from ..discrete import DiscreteProblem
-from .interior_point import ConeQP, ConeQPSolver, IPMFailure
+from .interior_point import ConeQP, ConeQPSolver, IPMFailure, IPMStatus
+from .settings import VELOCITY_SOLVERS, ClarabelSettings, SolverSettings
 
-__all__ = ["VelocityStep", "VelocitySolution", "SolverFailure"]
+__all__ = ["VelocityStep", "VelocitySolution", "VelocityRoute", "SolverFailure"]
 
 
 class SolverFailure(RuntimeError):
     """The inner conic solver did not reach a usable solution."""
 
 
-# "interior-point": the structured method of :mod:`.interior_point`, with Clarabel as the
-# fallback when it fails; "clarabel": the general conic solver only.
-METHODS = ("interior-point", "clarabel")
+class VelocityRoute(StrEnum):
+    """Which solver gave a velocity step, and why."""
 
-# Clarabel settings tried, in turn, when the default ones stall.
-RETRIES: tuple[dict, ...] = (
-    {"max_step_fraction": 0.9},
-    {"static_regularization_constant": 1e-7},
-    {"equilibrate_enable": False},
-)
+    INTERIOR_POINT = "interior point"  # the structured method (the default)
+    CLARABEL = "clarabel"  # velocity_solver = "clarabel": the general solver by choice
+    CLARABEL_FALLBACK = "clarabel fallback"  # the interior point failed
+    CLARABEL_REDO = "clarabel redo"  # an almost-solved interior point made J rise
 
 
 @dataclass
 class VelocitySolution:
+    """A velocity step's minimizer, its multipliers and how it was reached.
+
+    ``status`` is that of the solver that gave ``U`` (Clarabel's ``Solved`` and
+    ``AlmostSolved`` map onto the same enum); ``ip_iterations`` counts every
+    interior-point factorization made for this step, a failed or discarded attempt
+    included, ``clarabel_iterations`` Clarabel's iterations (all its retries); the
+    residuals are the relative primal and dual residuals and gap of the solver's last
+    iterate; ``note`` says why a fallback was taken."""
+
     U: np.ndarray  # (2n,) velocity after
     stress: np.ndarray  # (n_points, 3) Σ_g from the conic duals
     pressure: np.ndarray  # (m,) P0 pressure p >= 0
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0 (nodal percussion)
-    iterations: int
-    status: str
+    route: VelocityRoute
+    status: IPMStatus
+    ip_iterations: int = 0
+    clarabel_iterations: int = 0
+    primal_residual: float = float("nan")
+    dual_residual: float = float("nan")
+    gap: float = float("nan")
+    note: str = ""
     # the scaled duals of the structured method (cones (ng, 4), inequalities), to warm-start
     # the next step; None when Clarabel solved it
     duals: tuple[np.ndarray, np.ndarray] | None = None
 
+    @property
+    def iterations(self) -> int:
+        """Every conic iteration of the step, both solvers together."""
+        return self.ip_iterations + self.clarabel_iterations
+
 
 class VelocityStep:
-    """Prepared conic program of the velocity step for one exponent ``q``."""
+    """Prepared conic program of the velocity step for one exponent ``q``; the solvers'
+    tolerances and limits come from ``settings`` (:class:`SolverSettings`)."""
 
-    def __init__(self, problem: DiscreteProblem, q: float, tol: float = 1e-9, method: str = "interior-point") -> None:
-        if method not in METHODS:
-            raise ValueError(f"unknown velocity solver {method!r}; known: {', '.join(METHODS)}")
+    def __init__(self, problem: DiscreteProblem, q: float, settings: SolverSettings | None = None) -> None:
+        settings = settings or SolverSettings()
+        if settings.velocity_solver not in VELOCITY_SOLVERS:
+            raise ValueError(
+                f"unknown velocity solver {settings.velocity_solver!r}; known: {', '.join(VELOCITY_SOLVERS)}"
+            )
         self.problem = problem
         self.q = float(q)
         mat = problem.material
@@ -81,8 +104,8 @@ class VelocityStep:
         self.Js = mat.rho * self.V**2 * problem.area
         self.nf, self.ng = problem.free_dofs.size, problem.rule.n_points
         self.power = self.q > 1.0
-        self.tol = tol
-        self.method = method
+        self.settings = settings
+        self.method = settings.velocity_solver
         self.qp = self._cone_qp()
         self._ipm: ConeQPSolver | None = None
         self._clarabel_ready = False
@@ -113,7 +136,6 @@ class VelocityStep:
             node_dofs=2 * nodes[:, None] + np.arange(2)[None, :],
             clamped=clamped,
             q=self.q,
-            offset=0.5 * float(p.U_before @ (K @ p.U_before)) / Js,
         )
 
     def _prepare_clarabel(self) -> None:
@@ -171,16 +193,19 @@ class VelocityStep:
         self.b = np.concatenate(blocks_b)
         self.cones = cones
         self.n_nonneg = (m, nc)
-        self.settings = self.clarabel_settings()
+        self.settings_clarabel = self.clarabel_settings()
         self._clarabel_ready = True
 
-    def clarabel_settings(self, **changes) -> "clarabel.DefaultSettings":
+    def clarabel_settings(self, changes=()) -> "clarabel.DefaultSettings":
+        """Clarabel's settings from :class:`ClarabelSettings`, with ``changes`` (pairs of
+        setting name and value) applied."""
+        ours: ClarabelSettings = self.settings.clarabel
         settings = clarabel.DefaultSettings()
         settings.verbose = False
-        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = self.tol
-        settings.max_iter = 400
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = ours.tolerance
+        settings.max_iter = ours.max_iterations
         settings.max_threads = 1
-        for key, value in changes.items():
+        for key, value in changes:
             setattr(settings, key, value)
         return settings
 
@@ -203,69 +228,84 @@ class VelocityStep:
     def solve(self, beta: np.ndarray, tangent: np.ndarray, U_guess: np.ndarray | None = None, warm=None, tol=None) -> VelocitySolution:
         """The exact minimizer of the convexified step, by the structured interior-point
         method started from ``U_guess`` (default ``U-``) and the duals ``warm`` of the
-        previous step (see :meth:`ConeQPSolver.solve`); if that fails, by Clarabel."""
-        if self.method == "interior-point":
+        previous step (see :meth:`ConeQPSolver.solve`) to the merit ``tol`` (default:
+        the interior point's ``tolerance``); if that fails, by Clarabel (route
+        :attr:`VelocityRoute.CLARABEL_FALLBACK`, the failed attempt's iterations kept)."""
+        if self.method == "clarabel":
+            return self.solve_clarabel(beta, tangent)
+        try:
+            return self.solve_structured(beta, tangent, U_guess, warm, tol)
+        except IPMFailure as exc:
             try:
-                return self.solve_structured(beta, tangent, U_guess, warm, tol)
-            except IPMFailure as exc:
-                try:
-                    sol = self.solve_clarabel(beta, tangent)
-                except SolverFailure as fallback:
-                    raise SolverFailure(f"the interior point failed ({exc}), then {fallback}") from None
-                sol.status = f"{sol.status} (Clarabel, after the interior point: {exc})"
-                return sol
-        return self.solve_clarabel(beta, tangent)
+                sol = self.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_FALLBACK)
+            except SolverFailure as fallback:
+                raise SolverFailure(f"the interior point failed ({exc}), then {fallback}") from None
+            sol.ip_iterations = exc.iterations
+            sol.note = f"the interior point failed: {exc}"
+            return sol
 
     def solve_structured(self, beta, tangent, U_guess=None, warm=None, tol=None) -> VelocitySolution:
         a, b = self.point_costs(beta, tangent)
         U0 = self.problem.U_before if U_guess is None else U_guess
         if self._ipm is None:
-            self._ipm = ConeQPSolver(self.qp)
-        res = self._ipm.solve(a, b, U0 / self.V, tol=self.tol if tol is None else tol, warm=warm)
+            self._ipm = ConeQPSolver(self.qp, self.settings.interior_point)
+        res = self._ipm.solve(a, b, U0 / self.V, tol=tol, warm=warm)
         if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
-            raise IPMFailure("non-finite solution")
+            raise IPMFailure("non-finite solution", res.iterations)
         p = self.problem
         U = self.V * res.x
         U[p.clamped_dofs] = 0.0
         m = p.mesh.n_cells
-        sol = self._solution(U, res.y[:m], res.y[m:], res.z, res.iterations, f"{res.status} (interior-point)")
+        sol = self._solution(U, res.y[:m], res.y[m:], res.z, VelocityRoute.INTERIOR_POINT, res.status)
+        sol.ip_iterations = res.iterations
+        sol.primal_residual, sol.dual_residual, sol.gap = res.primal_residual, res.dual_residual, res.gap
         sol.duals = (res.z, res.y)
         return sol
 
-    def _solution(self, U, z_div, z_con, z_soc, iterations, status) -> VelocitySolution:
+    def _solution(self, U, z_div, z_con, z_soc, route, status) -> VelocitySolution:
         """Multipliers in physical units from the scaled duals."""
         p = self.problem
         pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_areas)
         reaction = (self.Js / self.V) * z_con
         stress = -self.Js * z_soc[:, 1:] / (2.0 * self.es * p.weights[:, None])
-        return VelocitySolution(U, stress, pressure, reaction, int(iterations), status)
+        return VelocitySolution(U, stress, pressure, reaction, route, status)
 
-    def solve_clarabel(self, beta: np.ndarray, tangent: np.ndarray) -> VelocitySolution:
-        """The exact minimizer by Clarabel. When the interior-point method stalls
-        (``InsufficientProgress``, a spurious infeasibility certificate), it is retried
-        with more cautious settings in turn (:data:`RETRIES`); a problem that solves at
-        the first try is not affected."""
+    def solve_clarabel(self, beta: np.ndarray, tangent: np.ndarray, route: VelocityRoute | None = None) -> VelocitySolution:
+        """The exact minimizer by Clarabel (``route`` says why; default: by choice).
+        When its interior-point method stalls (``InsufficientProgress``, a spurious
+        infeasibility certificate), it is retried with more cautious settings in turn
+        (:attr:`ClarabelSettings.retries`); a problem that solves at the first try is
+        not affected."""
         self._prepare_clarabel()
         c = self.linear_cost(beta, tangent)
-        statuses = []
-        for changes in ({},) + RETRIES:
-            settings = self.clarabel_settings(**changes) if changes else self.settings
+        statuses, iterations = [], 0
+        for changes in ((),) + tuple(self.settings.clarabel.retries):
+            settings = self.clarabel_settings(changes) if changes else self.settings_clarabel
             sol = clarabel.DefaultSolver(self.P, c, self.A, self.b, self.cones, settings).solve()
             statuses.append(str(sol.status).rsplit(".", 1)[-1])
+            iterations += int(sol.iterations)
             x, z = np.asarray(sol.x), np.asarray(sol.z)
             if statuses[-1] in ("Solved", "AlmostSolved") and np.all(np.isfinite(x)) and np.all(np.isfinite(z)):
                 break
         else:
             raise SolverFailure(
                 f"velocity step (q = {self.q}): the conic solver did not solve it "
-                f"(statuses {', '.join(statuses)} with the default and {len(RETRIES)} more cautious settings)"
+                f"(statuses {', '.join(statuses)} with the default and "
+                f"{len(self.settings.clarabel.retries)} more cautious settings)"
             )
         p = self.problem
         U = np.zeros(2 * p.n_nodes)
         U[p.free_dofs] = self.V * x[: self.nf]
         m, nc = self.n_nonneg
         z_soc = z[m + nc : m + nc + 4 * self.ng].reshape(self.ng, 4)
-        return self._solution(U, z[:m], z[m : m + nc], z_soc, sol.iterations, statuses[-1])
+        status = IPMStatus.SOLVED if statuses[-1] == "Solved" else IPMStatus.ALMOST_SOLVED
+        out = self._solution(U, z[:m], z[m : m + nc], z_soc, route or VelocityRoute.CLARABEL, status)
+        out.clarabel_iterations = iterations
+        out.primal_residual, out.dual_residual = float(sol.r_prim), float(sol.r_dual)
+        out.gap = abs(float(sol.obj_val) - float(sol.obj_val_dual)) / max(1.0, abs(float(sol.obj_val)))
+        if len(statuses) > 1:
+            out.note = f"Clarabel statuses {', '.join(statuses)}"
+        return out
 
 
 def _expand_indptr(indptr: np.ndarray, target_rows: np.ndarray, n_rows: int) -> np.ndarray:

@@ -1,0 +1,161 @@
+"""Every tolerance and limit of the solver: one frozen settings object per layer.
+
+The layers, from the inside out:
+
+* :class:`InteriorPointSettings` — the structured interior-point method of one velocity
+  step (:mod:`percussion.solver.interior_point`);
+* :class:`ClarabelSettings` — the general conic solver used as its fallback, or alone;
+* :class:`DamageSettings` — the exact damage step (:mod:`percussion.solver.damage`);
+* :class:`SolverSettings` — the outer iteration (alternate minimization, continuation in
+  ``q``, tangent floor, stopping rules) and the starts; it holds the three above.
+
+The scenario's ``[solver]`` table maps onto :class:`SolverSettings` key for key (the
+nested layers through ``[solver.interior_point]``, ``[solver.clarabel]``,
+``[solver.damage]``); the defaults below are the only ones. Scaled units: velocities in
+``V = max|U-|``, strain-rate norms in ``V/h̄``, ``J`` in ``ρV²|Ω|``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = [
+    "STARTS",
+    "VELOCITY_SOLVERS",
+    "InteriorPointSettings",
+    "ClarabelSettings",
+    "DamageSettings",
+    "SolverSettings",
+]
+
+#: The starting paths of the solver: ``continuation`` along ``q_path`` (the paper's
+#: path), ``direct`` straight at the final ``q`` from ``U = U-``, ``β = β-``.
+STARTS = ("continuation", "direct")
+
+#: The solvers of a velocity step: ``interior-point`` (the structured method, Clarabel
+#: when it fails) or ``clarabel`` (the general conic solver for every step).
+VELOCITY_SOLVERS = ("interior-point", "clarabel")
+
+
+@dataclass(frozen=True)
+class InteriorPointSettings:
+    """The structured primal–dual interior-point method of a velocity step.
+
+    ``tolerance``: a step is *solved* when the largest of the relative primal residual,
+    the relative dual residual and the relative gap is below it (the final steps of a
+    run); ``rough_tolerance``: the same for the steps that only have to point the outer
+    iteration the right way (tangent floor still falling, intermediate stages);
+    ``almost_tolerance``: when the merit has not halved over ``stall_window`` iterations
+    and is below this, the iteration has stalled at the limit of the arithmetic and the
+    best iterate is returned as *almost solved* (cf. Clarabel's reduced tolerances);
+    ``max_iterations``: iterations (= factorizations) before the step fails;
+    ``step_fraction``: fraction of the largest step to the cone boundaries;
+    ``backtrack_factor``, ``backtrack_tries``: shortening of a step that rounding put
+    outside a cone; ``cold_shift``: distance from the cone boundaries of a cold start
+    (``t = ||e|| + shift``, slacks ``max(Gx + h, 0) + shift``), whose duals ``z0`` are
+    at least ``cold_dual_floor`` times their mean; ``warm_shift``: the same
+    for a start from the previous step's duals, which are pushed inside their cones by
+    it (times their mean size); ``refinement``: rounds of iterative refinement of the
+    corrector on the unreduced Newton system; ``rigid``: scaled strain-rate norm below
+    which a point counts as rigid in the convergence test (its t-stationarity
+    ``φ'(t) = z0`` involves ``t^(q−1)``, which cannot be met in floating point as
+    ``t → 0``) — a numerical threshold of the method, far below
+    :attr:`SolverSettings.kkt_rigid`, which classifies rigid points of the solution;
+    ``balance``, ``sigma_min``: when the residual exceeds the relative gap ``balance``
+    times, the centring parameter is at least ``sigma_min``; ``boundary_margin``: after
+    each step ``z0`` is reset to ``φ'(t)`` where that keeps ``z0 − ||z1||`` above this
+    fraction of ``z0`` (not where rounding would put ``z`` on the cone boundary)."""
+
+    tolerance: float = 1e-9
+    rough_tolerance: float = 1e-6
+    almost_tolerance: float = 1e-6
+    stall_window: int = 6
+    max_iterations: int = 100
+    step_fraction: float = 0.99
+    backtrack_factor: float = 0.8
+    backtrack_tries: int = 30
+    cold_shift: float = 1e-2
+    cold_dual_floor: float = 1e-3
+    warm_shift: float = 1e-3
+    refinement: int = 1
+    rigid: float = 1e-11
+    balance: float = 100.0
+    sigma_min: float = 0.1
+    boundary_margin: float = 1e-8
+
+
+#: Clarabel settings tried, in turn, when the default ones stall.
+CLARABEL_RETRIES: tuple[tuple[tuple[str, float | bool], ...], ...] = (
+    (("max_step_fraction", 0.9),),
+    (("static_regularization_constant", 1e-7),),
+    (("equilibrate_enable", False),),
+)
+
+
+@dataclass(frozen=True)
+class ClarabelSettings:
+    """The general conic solver (fallback of the interior point, or every step).
+
+    ``tolerance``: its absolute and relative gap and feasibility tolerances;
+    ``max_iterations``: its iteration limit; ``retries``: more cautious settings tried in
+    turn when the default ones stall (pairs of Clarabel setting name and value)."""
+
+    tolerance: float = 1e-9
+    max_iterations: int = 400
+    retries: tuple = CLARABEL_RETRIES
+
+
+@dataclass(frozen=True)
+class DamageSettings:
+    """The exact damage step (a box-constrained convex quadratic in ``β``).
+
+    ``max_active_set_iterations``: iterations of the primal–dual active-set method (it
+    ends earlier, exactly, when its active sets repeat); ``stationarity``: the projected
+    step ``max |β − clip(β − ∇/diag H)|`` above which its result goes to the projected
+    Newton fallback; ``projected_tolerance``: the fallback's projected gradient, relative
+    to ``1 + max |l|``; ``max_projected_iterations``: the fallback's iterations. A step
+    that ends with the projected step above ``stationarity`` is reported as having hit
+    its limit."""
+
+    max_active_set_iterations: int = 100
+    stationarity: float = 1e-9
+    projected_tolerance: float = 1e-12
+    max_projected_iterations: int = 1000
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """The outer iteration (SPEC §3) and the starts.
+
+    ``q_path``: the continuation in ``q`` (the last entry is the material's ``q``);
+    ``tolerance``: relative change of ``J`` between outer iterations at which the final
+    stage stops; ``stage_tolerance``: the same for the intermediate stages (the larger of
+    the two is used there); ``kkt_tolerance``: the KKT residual the final stage must reach
+    to be called converged; ``max_iterations``: outer iterations of the final stage;
+    ``stage_max_iterations``: of each intermediate stage; ``floor_start``,
+    ``floor_min``, ``floor_factor``: the tangent floor of the concave term (in ``V/h̄``),
+    multiplied by ``floor_factor`` each outer iteration from ``floor_start`` down to
+    ``floor_min``; ``jump``: a relative rise of ``J`` after an *almost solved*
+    interior-point step beyond which the step is redone by Clarabel (rounding-level rises
+    at the end of a run are 1e-7–4e-6); ``kkt_rigid``: strain-rate norm (in ``V/h̄``)
+    below which the KKT check treats a Gauss point as rigid; ``starts``: the starting
+    paths (:data:`STARTS`), the lowest ``J`` wins; ``velocity_solver``: one of
+    :data:`VELOCITY_SOLVERS`; ``interior_point``, ``clarabel``, ``damage``: the inner
+    layers' settings."""
+
+    q_path: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
+    tolerance: float = 1e-6
+    stage_tolerance: float = 1e-3
+    kkt_tolerance: float = 1e-4
+    max_iterations: int = 60
+    stage_max_iterations: int = 5
+    floor_start: float = 1e-2
+    floor_min: float = 1e-10
+    floor_factor: float = 0.1
+    jump: float = 1e-3
+    kkt_rigid: float = 1e-6
+    starts: tuple[str, ...] = STARTS
+    velocity_solver: str = "interior-point"
+    interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)
+    clarabel: ClarabelSettings = field(default_factory=ClarabelSettings)
+    damage: DamageSettings = field(default_factory=DamageSettings)
