@@ -1,6 +1,7 @@
 """Discrete operators of the Q1–P0 discretization (paper section 4, SPEC §2).
 
-Everything is assembled once, vectorized over cells and Gauss points:
+The Q1 element is defined here once: its shape functions :func:`shape_functions` and
+the 2×2 Gauss rule :func:`gauss_rule` (``post/`` uses them too). Everything is assembled once, vectorized over cells and Gauss points:
 
 * velocity unknowns are nodal (Q1), interleaved: ``dof(node, comp) = 2 node + comp``;
 * volume integrals use the 2×2 Gauss rule; Gauss point ``g`` of cell ``c`` has the flat
@@ -22,6 +23,7 @@ from .mesh import QuadMesh
 __all__ = [
     "GaussRule",
     "gauss_rule",
+    "shape_functions",
     "scalar_mass",
     "vector_mass",
     "stiffness",
@@ -39,8 +41,11 @@ _G = 1.0 / np.sqrt(3.0)
 _GAUSS = np.array([[-_G, -_G], [_G, -_G], [_G, _G], [-_G, _G]])
 
 
-def _shape(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear shape functions ``N_a = (1+ξ ξ_a)(1+η η_a)/4`` and their ξ-gradients."""
+def shape_functions(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear shape functions ``N_a = (1+ξ ξ_a)(1+η η_a)/4`` at reference points
+    ``xi (k, 2)`` of ``[−1, 1]²`` and their ``(ξ, η)``-gradients: ``N (k, 4)``,
+    ``dN (k, 4, 2)``; local node ``a`` is the corner ``(ξ_a, η_a)`` of ``_REF``
+    (counter-clockwise from ``(−1, −1)``)."""
     s = 1.0 + xi[:, None, 0] * _REF[None, :, 0]
     t = 1.0 + xi[:, None, 1] * _REF[None, :, 1]
     N = 0.25 * s * t
@@ -75,7 +80,7 @@ class GaussRule:
 
 
 def gauss_rule(mesh: QuadMesh) -> GaussRule:
-    N, dN = _shape(_GAUSS)
+    N, dN = shape_functions(_GAUSS)
     X = mesh.nodes[mesh.cells]  # (m, 4 nodes, 2)
     # J[c, g, i, j] = d x_i / d ξ_j
     J = np.einsum("cai,gaj->cgij", X, dN)

@@ -3,7 +3,8 @@
 A cell is *sound* when the mean of β+ over its four nodes exceeds a threshold; the
 fragments are the connected components of the sound cells, two cells being connected
 when they share an edge. Each fragment's velocity U+ is fitted in the least-squares
-sense by a rigid motion ``U(x) ≈ v + ω e_z × (x − x_c)`` with the 2×2 Gauss rule.
+sense by a rigid motion ``U(x) ≈ v + ω e_z × (x − x_c)`` with the 2×2 Gauss rule of
+:func:`percussion.operators.gauss_rule`.
 """
 
 from __future__ import annotations
@@ -13,23 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mesh import QuadMesh
+from ..operators import gauss_rule
 
 __all__ = ["Fragment", "cell_mean", "find_fragments"]
-
-_G = 1.0 / np.sqrt(3.0)
-# Gauss points (ξ, η) of the reference square [−1, 1]², all weights 1.
-_GAUSS = np.array([[-_G, -_G], [_G, -_G], [_G, _G], [-_G, _G]])
-_CORNERS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-# Bilinear shape functions N_a = (1 + ξ_a ξ)(1 + η_a η)/4 and their derivatives,
-# indexed [gauss point, node] (and [.., derivative] for the gradient).
-_N = 0.25 * (1 + _GAUSS[:, None, 0] * _CORNERS[None, :, 0]) * (1 + _GAUSS[:, None, 1] * _CORNERS[None, :, 1])
-_DN = 0.25 * np.stack(
-    [
-        _CORNERS[None, :, 0] * (1 + _GAUSS[:, None, 1] * _CORNERS[None, :, 1]),
-        _CORNERS[None, :, 1] * (1 + _GAUSS[:, None, 0] * _CORNERS[None, :, 0]),
-    ],
-    axis=-1,
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,12 +83,10 @@ def find_fragments(
     area = np.bincount(label, mesh.cell_areas[sound], minlength=n)
 
     # Gauss-point positions, velocities and weights of the sound cells: (k, 4, ...).
-    xe = mesh.nodes[mesh.cells[sound]]
-    X = np.einsum("ga,kai->kgi", _N, xe)
-    U = np.einsum("ga,kai->kgi", _N, U_plus[mesh.cells[sound]])
-    J = np.einsum("gad,kai->kgid", _DN, xe)
-    w = (J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]).ravel()
-    X, U = X.reshape(-1, 2), U.reshape(-1, 2)
+    rule = gauss_rule(mesh)
+    X = rule.points[sound].reshape(-1, 2)
+    U = np.einsum("ga,kai->kgi", rule.N, U_plus[mesh.cells[sound]]).reshape(-1, 2)
+    w = rule.weights.reshape(-1, 4)[sound].ravel()
     g = np.repeat(label, 4)
 
     def total(f: np.ndarray) -> np.ndarray:

@@ -4,7 +4,8 @@
 ``y = const``: for each line it finds the interval that each crossed cell cuts out of
 the line (convex quads: the extreme crossings of its four edges), locates every sample
 point in those intervals by a binary search, inverts the cell's bilinear map by Newton's
-method and interpolates with the four Q1 shape functions — all vectorized. Points
+method and interpolates with the four Q1 shape functions of
+:func:`percussion.operators.shape_functions` — all vectorized. Points
 outside the body (the hole of a ring, beyond its ends) get NaN.
 :func:`lines_csv_text` formats the result as CSV, one column per line and component
 (``output/report.py`` writes it as ``lines.csv``).
@@ -16,10 +17,9 @@ import io
 import numpy as np
 
 from ..mesh import QuadMesh
+from ..operators import shape_functions
 
 __all__ = ["default_heights", "sample_lines", "lines_csv_text", "column_names"]
-
-_CORNERS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 def default_heights(mesh: QuadMesh) -> tuple[float, float]:
@@ -28,24 +28,17 @@ def default_heights(mesh: QuadMesh) -> tuple[float, float]:
     return float(lo[1] + 0.25 * (hi[1] - lo[1])), float(lo[1] + 0.75 * (hi[1] - lo[1]))
 
 
-def _shape(xi: np.ndarray, eta: np.ndarray) -> np.ndarray:
-    """Bilinear shape functions ``(k, 4)`` at reference points."""
-    return 0.25 * (1 + xi[:, None] * _CORNERS[None, :, 0]) * (1 + eta[:, None] * _CORNERS[None, :, 1])
-
-
 def _inverse_map(corners: np.ndarray, points: np.ndarray, iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
     """Reference coordinates ``(ξ, η)`` of ``points (k, 2)`` in the quads ``corners (k, 4, 2)``."""
     xi = np.zeros(len(points))
     eta = np.zeros(len(points))
     scale = np.abs(corners - corners.mean(axis=1, keepdims=True)).max(axis=(1, 2))
     for _ in range(iterations):
-        N = _shape(xi, eta)
+        N, dN = shape_functions(np.column_stack([xi, eta]))
         r = np.einsum("ka,kai->ki", N, corners) - points
         if np.all(np.abs(r).max(axis=1) <= 1e-14 * scale):
             break
-        dxi = 0.25 * _CORNERS[None, :, 0] * (1 + eta[:, None] * _CORNERS[None, :, 1])
-        deta = 0.25 * _CORNERS[None, :, 1] * (1 + xi[:, None] * _CORNERS[None, :, 0])
-        J = np.stack([np.einsum("ka,kai->ki", dxi, corners), np.einsum("ka,kai->ki", deta, corners)], axis=2)
+        J = np.einsum("kaj,kai->kij", dN, corners)  # J[k, i, j] = d x_i / d ξ_j
         step = np.linalg.solve(J, r[..., None])[..., 0]
         xi, eta = xi - step[:, 0], eta - step[:, 1]
     return xi, eta
@@ -103,7 +96,7 @@ def sample_lines(
         c = cells[k[inside]]
         pts = np.column_stack([x[inside], np.full(inside.sum(), y)])
         xi, eta = _inverse_map(mesh.nodes[mesh.cells[c]], pts)
-        N = _shape(np.clip(xi, -1, 1), np.clip(eta, -1, 1))
+        N, _ = shape_functions(np.clip(np.column_stack([xi, eta]), -1, 1))
         v = np.einsum("ka,kaj->kj", N, flat[mesh.cells[c]])
         values[i, inside] = v.reshape((-1,) + field.shape[1:])
     return x, values
