@@ -1,7 +1,7 @@
 """percussion — the instant of a collision: velocity and damage after impact.
 
 Freddi and Frémond's predictive theory of collisions and fractures, discretized with
-Q1–P0 quadrilateral finite elements. Data flow, one module per stage:
+Q1–P0 quadrilateral finite elements. Data flow, one module or package per stage:
 
 scenario -> mesh -> operators/discrete -> functional -> solver -> result -> post -> output -> cli
 """
