@@ -113,11 +113,12 @@ class Percussion:
 
 @dataclass(frozen=True)
 class Before:
-    """State before the collision: rigid velocity ``velocity + angular_velocity × (x − centroid)``
-    and uniform damage ``damage``; or, for successive collisions, ``from_result``: the
-    ``result.vtu`` of an earlier run on the same mesh (TOML key ``from``, relative to the
-    scenario file), whose ``β+`` is the damage before and, when ``from_velocity``, whose
-    ``U+`` is the velocity before."""
+    """State before the collision: rigid velocity ``velocity + angular_velocity e_z × (x − x_c)``
+    (``x_c``: the area-weighted mean of the cells' vertex averages, see
+    :func:`percussion.mesh.velocity_before`) and uniform damage ``damage``; or, for
+    successive collisions, ``from_result``: the ``result.vtu`` of an earlier run on the
+    same mesh (TOML key ``from``, relative to the scenario file), whose ``β+`` is the
+    damage before and, when ``from_velocity``, whose ``U+`` is the velocity before."""
 
     velocity: tuple[float, float] = (0.0, 0.0)
     angular_velocity: float = 0.0
