@@ -5,7 +5,6 @@ import pytest
 
 from conftest import BLOCK, SMALL_BAR, check_invariants, make
 from percussion import solve
-from percussion.api import options_from
 from percussion.discrete import discretize
 from percussion.functional import objective
 from percussion.mesh import build_mesh, from_arrays
@@ -112,7 +111,7 @@ def test_rotated_problem_gives_rotated_solution(direct_bar):
     turned = make(SMALL_BAR, obstacles=obstacles, before={"velocity": rot(base.before.velocity)}, solver={"starts": ["direct"]})
     mesh = build_mesh(base)
     p = discretize(turned, mesh=from_arrays(np.column_stack([-mesh.nodes[:, 1], mesh.nodes[:, 0]]), mesh.cells))
-    best, _, _ = solve_problem(p, options_from(turned), starts=("direct",))
+    best, _, _ = solve_problem(p, turned.solver, starts=("direct",))
     U0, U1 = direct_bar.U_plus, best.U.reshape(-1, 2)
     np.testing.assert_allclose(U1, np.column_stack([-U0[:, 1], U0[:, 0]]), atol=1e-5 * 12500.0)
     np.testing.assert_allclose(best.beta, direct_bar.beta_plus, atol=1e-6)

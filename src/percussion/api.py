@@ -19,9 +19,9 @@ from .discrete import discretize
 from .mesh import build_mesh
 from .result import Result
 from .scenario import Scenario, ScenarioError
-from .solver import Checkpoint, SolverSettings, load_checkpoint, solve_problem
+from .solver import Checkpoint, load_checkpoint, solve_problem
 
-__all__ = ["load", "solve", "options_from"]
+__all__ = ["load", "solve"]
 
 
 def load(source: str | Path, overrides=()) -> Scenario:
@@ -61,18 +61,6 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
     return beta_before, U_before
 
 
-def options_from(scenario: Scenario) -> SolverSettings:
-    s = scenario.solver
-    return SolverSettings(
-        q_path=tuple(s.q_path),
-        tolerance=s.tolerance,
-        max_iterations=s.max_iterations,
-        kkt_tolerance=s.kkt_tolerance,
-        velocity_solver=s.velocity_solver,
-        starts=tuple(s.starts),
-    )
-
-
 def solve(
     scenario: Scenario,
     restart: str | Path | Checkpoint | None = None,
@@ -105,7 +93,7 @@ def solve(
     t0 = time.perf_counter()
     best, outputs, failures = solve_problem(
         problem,
-        options_from(scenario),
+        scenario.solver,
         restart=restart,
         checkpoint_path=checkpoint,
         scenario_dict=scenario_dict,

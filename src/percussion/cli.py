@@ -63,13 +63,23 @@ def _parser() -> argparse.ArgumentParser:
 def _progress(quiet: bool):
     if quiet:
         return None
+    from .solver.damage import DamageStatus
+    from .solver.interior_point import IPMStatus
+    from .solver.velocity import VelocityRoute
 
     def show(rec: dict) -> None:
         change = rec["relative_change"]
         change = "      -  " if change is None else f"{change:9.2e}"
+        route = rec["velocity_route"]
+        flags = [] if route in (VelocityRoute.INTERIOR_POINT, VelocityRoute.CLARABEL) else [route]
+        if rec["velocity_status"] == IPMStatus.ALMOST_SOLVED:
+            flags.append("almost solved")
+        if rec["damage_status"] == DamageStatus.LIMIT:
+            flags.append("damage step at its limit")
         print(
             f"  {rec['start']:>12s}  q={rec['q']:<5g} it {rec['iteration']:3d}  "
-            f"J={rec['objective']:.6e}  dJ/J={change}  kkt={rec['kkt']:.1e}  t={rec['time_s']:6.1f}s",
+            f"J={rec['objective']:.6e}  dJ/J={change}  kkt={rec['kkt']:.1e}  "
+            f"conic it {rec['conic_iterations']:3d}  t={rec['time_s']:6.1f}s" + (f"  [{', '.join(flags)}]" if flags else ""),
             flush=True,
         )
 
@@ -112,10 +122,16 @@ def _run(args) -> int:
         print(f"percussion: warning: {warning}", file=sys.stderr)
     written = write_outputs(result, out)
     s = written["summary"]
+    for name, what in s["degraded"].items():
+        print(f"percussion: warning: start '{name}' took degraded steps: {what} (see docs/troubleshooting.md)",
+              file=sys.stderr)
+    degraded = f", DEGRADED steps in {len(s['degraded'])} start(s)" if s["degraded"] else ""
+    if s["almost_solved_steps"]:
+        degraded += f" ({s['almost_solved_steps']} of {s['velocity_steps']} velocity steps almost solved)"
     print(
         f"percussion: {scenario.name}: J = {s['objective']:.6e}, KKT = {s['kkt_residual']:.1e}, "
         f"{s['n_fragments']} piece(s), kinetic energy {s['kinetic_energy_before']:.4e} -> "
-        f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'} "
+        f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'}{degraded} "
         f"in {time.perf_counter() - t0:.1f} s; results in {out}/"
     )
     if not s["converged"]:

@@ -20,12 +20,14 @@ from ..post.lines import default_heights, lines_csv_text, sample_lines
 from ..post.regime import classify, fragment_motions
 from ..result import Result
 from ..scenario import to_dict
+from ..solver.report import describe_degraded
 from .files import atomic_write_text
 from .plots import plot_cells, plot_damage, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
 __all__ = [
     "summary",
+    "degraded_steps",
     "write_outputs",
     "clear_outputs",
     "regime",
@@ -88,6 +90,19 @@ def fragment_dicts(result: Result, fragments) -> list[dict]:
     return [{**f.to_dict(), **m} for f, m in zip(fragments, fragment_motions(result, fragments))]
 
 
+def degraded_steps(result: Result) -> dict[str, str]:
+    """Per start whose path left the normal route (a velocity step that fell back to
+    Clarabel or was redone by it, a damage step short of stationarity), what happened:
+    ``{start: "3 of 30 velocity steps fell back ..."}``; empty for a healthy run."""
+    return {s["name"]: describe_degraded(s["report"]) for s in result.starts if "report" in s and s["report"]["degraded"]}
+
+
+def almost_solved_steps(result: Result) -> tuple[int, int]:
+    """``(almost solved, all)`` velocity steps over the finished starts."""
+    reports = [s["report"] for s in result.starts if "report" in s]
+    return sum(r["almost_solved"] for r in reports), sum(r["velocity_steps"] for r in reports)
+
+
 def summary(result: Result, fragments=None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
     :func:`find_fragments` when the caller has them already."""
@@ -116,6 +131,9 @@ def summary(result: Result, fragments=None) -> dict:
         "q": result.q,
         "start": result.start,
         "starts": result.starts,
+        "degraded": degraded_steps(result),
+        "almost_solved_steps": almost_solved_steps(result)[0],
+        "velocity_steps": almost_solved_steps(result)[1],
         "energy_balance": energy_balance(result),
         "n_fragments": len(fragments),
         "fragments": fragment_dicts(result, fragments),

@@ -9,6 +9,7 @@ Units are the paper's: N, mm, s (velocities in mm/s).
 
 One module per job: :mod:`.model` (the data classes), :mod:`.schema` (the keys and their
 converters), :mod:`.checks` (``from_dict``), :mod:`.messages` (the wording of errors),
+:mod:`.settings` (every tolerance of the solver, the ``[solver]`` table),
 :mod:`.overrides` (``--set KEY=VALUE``), :mod:`.toml_io` (``load``, ``to_dict``,
 ``to_toml``) and :mod:`.builtin` (the built-in scenarios).
 """
@@ -25,8 +26,8 @@ from .model import (
     Percussion,
     Scenario,
     ScenarioError,
-    SolverSettings,
 )
+from .settings import ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 from .toml_io import load, to_dict, to_toml
 
 __all__ = [
@@ -39,6 +40,9 @@ __all__ = [
     "Percussion",
     "Before",
     "SolverSettings",
+    "InteriorPointSettings",
+    "ClarabelSettings",
+    "DamageSettings",
     "Scenario",
     "load",
     "from_dict",

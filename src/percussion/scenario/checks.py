@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from .messages import _Context, _join, _leaf, _suggest, _type_name, show
-from .model import Before, Geometry, Material, MeshSpec, Scenario, SolverSettings
+from .model import Before, Geometry, Material, MeshSpec, Scenario
+from .settings import SolverSettings
 from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _string, _wrong_type
 
 __all__ = ["from_dict"]
@@ -40,6 +41,9 @@ def _read_table(ctx: _Context, path: str, data: Any, section: _Section) -> dict[
             if spec.required:
                 needed = ", ".join(k for k, s in section.keys.items() if s.required)
                 raise ctx.error(p, f"{p} is missing: {'each ' if section.array else ''}{header} requires {needed}")
+            continue
+        if spec.table is not None:  # a nested table, e.g. [solver.interior_point]
+            out[spec.attr or key] = spec.table.cls(**_read_table(ctx, p, data[key], spec.table))
             continue
         value = spec.convert(ctx, p, data[key])
         if spec.rule is not None and not spec.rule[0](value):
@@ -147,6 +151,13 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
     solver = parts["solver"]
     solver.setdefault("q_path", _default_q_path(material.q))
     _check_q_path(ctx, solver["q_path"], material.q)
+    settings = SolverSettings(**solver)
+    if settings.floor_min > settings.floor_start:
+        raise ctx.error(
+            "solver.floor_min",
+            f"solver.floor_min = {show(settings.floor_min)} is above solver.floor_start = "
+            f"{show(settings.floor_start)}: the tangent floor falls from floor_start to floor_min",
+        )
     return Scenario(
         name=name,
         geometry=geometry,
@@ -156,7 +167,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
         clamped=parts["clamped"],
         percussions=parts["percussions"],
         before=Before(**parts["before"]),
-        solver=SolverSettings(**solver),
+        solver=settings,
         base_dir=base_dir,
         source=ctx.source,
     )

@@ -2,9 +2,9 @@
 
 Holds :class:`ScenarioError` and the frozen data classes :class:`Geometry`,
 :class:`MeshSpec`, :class:`Material`, :class:`Obstacle`, :class:`Clamp`,
-:class:`Percussion`, :class:`Before`, :class:`SolverSettings` and :class:`Scenario`,
-with the name lists :data:`STARTS` and :data:`VELOCITY_SOLVERS`. Nothing here reads a
-file or knows a mesh. Units are the paper's: N, mm, s (velocities in mm/s).
+:class:`Percussion`, :class:`Before` and :class:`Scenario` (whose ``solver`` is the
+:class:`~.settings.SolverSettings` of :mod:`.settings`). Nothing here reads a file or
+knows a mesh. Units are the paper's: N, mm, s (velocities in mm/s).
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .settings import SolverSettings
 
 __all__ = [
     "ScenarioError",
@@ -23,9 +25,6 @@ __all__ = [
     "Clamp",
     "Percussion",
     "Before",
-    "STARTS",
-    "VELOCITY_SOLVERS",
-    "SolverSettings",
     "Scenario",
 ]
 
@@ -125,28 +124,6 @@ class Before:
     damage: float = 1.0
     from_result: str | None = None
     from_velocity: bool = False
-
-
-STARTS = ("continuation", "direct")
-VELOCITY_SOLVERS = ("interior-point", "clarabel")
-
-
-@dataclass(frozen=True)
-class SolverSettings:
-    """``q_path``: the continuation in ``q``; ``tolerance``: relative change of ``J``
-    between outer iterations at which a stage stops; ``kkt_tolerance``: the KKT residual
-    the final stage must reach to be called converged; ``max_iterations``: outer
-    iterations of the final stage; ``starts``: the solver's starting paths
-    (``continuation`` along ``q_path``, ``direct`` at the final ``q``), the lowest ``J`` wins;
-    ``velocity_solver``: the solver of each velocity step, ``interior-point`` (the
-    structured method, Clarabel when it fails) or ``clarabel`` (the general conic solver)."""
-
-    q_path: tuple[float, ...] = (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
-    tolerance: float = 1e-6
-    kkt_tolerance: float = 1e-4
-    max_iterations: int = 60
-    starts: tuple[str, ...] = STARTS
-    velocity_solver: str = "interior-point"
 
 
 @dataclass(frozen=True)

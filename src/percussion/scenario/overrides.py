@@ -43,8 +43,15 @@ def _parse_key(item: str, key: str) -> list[tuple[str, int | None]]:
         if key_name not in section.keys:
             hint = _suggest(key_name, list(section.keys))
             raise ScenarioError(f"{where}: unknown key {path}.{key_name}; {hint}")
-        if key_index is not None or deeper:
-            raise ScenarioError(f"{where}: {path}.{key_name} is a value; set it whole, e.g. {path}.{key_name}=...")
+        table = section.keys[key_name].table
+        if table is not None and key_index is None and len(deeper) == 1 and deeper[0][1] is None:
+            # one key of a nested table, e.g. solver.interior_point.tolerance
+            if deeper[0][0] not in table.keys:
+                hint = _suggest(deeper[0][0], list(table.keys))
+                raise ScenarioError(f"{where}: unknown key {path}.{key_name}.{deeper[0][0]}; {hint}")
+        elif key_index is not None or deeper:
+            what = "a table" if table is not None else "a value"
+            raise ScenarioError(f"{where}: {path}.{key_name} is {what}; set it whole, e.g. {path}.{key_name}=...")
     return parts
 
 
@@ -73,13 +80,21 @@ def _apply_override(data: dict, item: str, label: str) -> dict[str, str]:
     (top, index), rest = parts[0], parts[1:]
     section = _SECTIONS.get(top)
     leaf = rest[0][0] if rest else None
-    is_string = top == "name" or (leaf is not None and section.keys[leaf].convert is _string)
+    spec = section.keys[leaf] if leaf is not None else None
+    if spec is not None and len(rest) == 2:  # a key of a nested table
+        spec = spec.table.keys[rest[1][0]]
+    is_string = top == "name" or (spec is not None and spec.convert is _string)
     value = _parse_value(item, text.strip(), is_string)
     if index is None and leaf is None:
         data[top] = value
         return {top: item}
     if not section.array:
         table = data.setdefault(top, {})
+        if len(rest) == 2:  # [top.leaf] key = value
+            inner = table.setdefault(leaf, {}) if isinstance(table, dict) else None
+            if isinstance(inner, dict):  # else from_dict reports the malformed table
+                inner[rest[1][0]] = value
+            return {f"{top}.{leaf}.{rest[1][0]}": item}
         if isinstance(table, dict):  # else from_dict reports the malformed table
             table[leaf] = value
         return {f"{top}.{leaf}": item}

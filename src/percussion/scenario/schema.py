@@ -19,8 +19,6 @@ import numpy as np
 
 from .messages import _Context, _entries, _is_bool, _leaf, _type_name, show
 from .model import (
-    STARTS,
-    VELOCITY_SOLVERS,
     Before,
     Clamp,
     Geometry,
@@ -30,8 +28,8 @@ from .model import (
     Percussion,
     ScenarioError,
     Segment,
-    SolverSettings,
 )
+from .settings import STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 
 
 _Convert = Callable[[_Context, str, Any], Any]
@@ -155,12 +153,14 @@ _EXPONENT_Q: _Rule = (lambda v: 1 <= v <= 2, "must be in [1, 2]")
 
 @dataclass(frozen=True)
 class _Key:
-    """One TOML key: how to convert it, whether it is required, its range, its field name."""
+    """One TOML key: how to convert it, whether it is required, its range, its field name;
+    or, with ``table``, a nested table read into that section's data class."""
 
-    convert: _Convert
+    convert: _Convert | None
     required: bool = False
     rule: _Rule | None = None
     attr: str | None = None
+    table: "_Section | None" = None
 
 
 @dataclass(frozen=True)
@@ -239,10 +239,60 @@ _SECTIONS: dict[str, _Section] = {
         {
             "q_path": _Key(_floats),
             "tolerance": _Key(_float, rule=_POSITIVE),
+            "stage_tolerance": _Key(_float, rule=_POSITIVE),
             "kkt_tolerance": _Key(_float, rule=_POSITIVE),
             "max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+            "stage_max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+            "floor_start": _Key(_float, rule=_POSITIVE),
+            "floor_min": _Key(_float, rule=_POSITIVE),
+            "floor_factor": _Key(_float, rule=_OPEN_UNIT),
+            "jump": _Key(_float, rule=_POSITIVE),
+            "kkt_rigid": _Key(_float, rule=_POSITIVE),
             "starts": _Key(_starts),
             "velocity_solver": _Key(_velocity_solver),
+            "interior_point": _Key(
+                None,
+                table=_Section(
+                    InteriorPointSettings,
+                    {
+                        "tolerance": _Key(_float, rule=_POSITIVE),
+                        "rough_tolerance": _Key(_float, rule=_POSITIVE),
+                        "almost_tolerance": _Key(_float, rule=_POSITIVE),
+                        "stall_window": _Key(_int, rule=_AT_LEAST_ONE),
+                        "max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+                        "step_fraction": _Key(_float, rule=_OPEN_UNIT),
+                        "backtrack_factor": _Key(_float, rule=_OPEN_UNIT),
+                        "backtrack_tries": _Key(_int, rule=_AT_LEAST_ONE),
+                        "cold_shift": _Key(_float, rule=_POSITIVE),
+                        "cold_dual_floor": _Key(_float, rule=_POSITIVE),
+                        "warm_shift": _Key(_float, rule=_POSITIVE),
+                        "refinement": _Key(_int, rule=_NON_NEGATIVE),
+                        "rigid": _Key(_float, rule=_NON_NEGATIVE),
+                        "balance": _Key(_float, rule=_POSITIVE),
+                        "sigma_min": _Key(_float, rule=_CLOSED_UNIT),
+                        "boundary_margin": _Key(_float, rule=_POSITIVE),
+                    },
+                ),
+            ),
+            "clarabel": _Key(
+                None,
+                table=_Section(
+                    ClarabelSettings,
+                    {"tolerance": _Key(_float, rule=_POSITIVE), "max_iterations": _Key(_int, rule=_AT_LEAST_ONE)},
+                ),
+            ),
+            "damage": _Key(
+                None,
+                table=_Section(
+                    DamageSettings,
+                    {
+                        "max_active_set_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+                        "stationarity": _Key(_float, rule=_POSITIVE),
+                        "projected_tolerance": _Key(_float, rule=_POSITIVE),
+                        "max_projected_iterations": _Key(_int, rule=_AT_LEAST_ONE),
+                    },
+                ),
+            ),
         },
     ),
 }

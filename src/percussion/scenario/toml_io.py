@@ -71,7 +71,9 @@ def _plain(value: Any) -> Any:
 
 def _section_dict(obj: Any, section: _Section) -> dict[str, Any]:
     return {
-        key: _plain(v) for key, spec in section.keys.items() if (v := getattr(obj, spec.attr or key)) is not None
+        key: _section_dict(v, spec.table) if spec.table is not None else _plain(v)
+        for key, spec in section.keys.items()
+        if (v := getattr(obj, spec.attr or key)) is not None
     }
 
 

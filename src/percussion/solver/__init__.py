@@ -32,12 +32,11 @@ from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
 from .report import StartReport, describe_degraded
-from .settings import STARTS, SolverSettings
+from ..scenario.settings import STARTS, SolverSettings
 
 __all__ = [
     "Checkpoint",
     "CheckpointError",
-    "SolverSettings",
     "SolveOutput",
     "SolverFailure",
     "StartReport",

@@ -18,7 +18,8 @@ import numpy as np
 
 __all__ = ["SolverState", "Checkpoint", "save_checkpoint", "load_checkpoint", "CheckpointError"]
 
-FORMAT = "percussion-checkpoint-1"
+# 2: history records carry the velocity step's route and statuses (see solver.report)
+FORMAT = "percussion-checkpoint-2"
 
 
 class CheckpointError(ValueError):
@@ -136,7 +137,13 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            if meta.get("format") != FORMAT:
+            found = meta.get("format")
+            if isinstance(found, str) and found.startswith("percussion-checkpoint-") and found != FORMAT:
+                raise CheckpointError(
+                    f"{path} was written by another version of percussion ({found}, this one reads {FORMAT}); "
+                    "run again without --restart"
+                )
+            if found != FORMAT:
                 raise CheckpointError(f"{path} is not a percussion checkpoint")
             running = {name: _join(st, f"running__{name}__", data, _STATE_ARRAYS) for name, st in meta["running"].items()}
             finished = {name: _join(rec, f"finished__{name}__", data) for name, rec in meta["finished"].items()}

@@ -31,7 +31,7 @@ from .damage import DamageStep
 from .interior_point import IPMStatus
 from .kkt import kkt_residual
 from .report import StartReport, start_report
-from .settings import SolverSettings
+from ..scenario.settings import SolverSettings
 from .velocity import SolverFailure, VelocityRoute, VelocityStep
 
 __all__ = ["SolveOutput", "initial_state", "run_continuation", "SolverFailure"]

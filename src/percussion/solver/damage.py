@@ -23,7 +23,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..discrete import DiscreteProblem
-from .settings import DamageSettings
+from ..scenario.settings import DamageSettings
 
 __all__ = ["DamageStep", "DamageSolution", "DamageStatus"]
 

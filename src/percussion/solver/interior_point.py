@@ -39,7 +39,7 @@ import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from .settings import InteriorPointSettings
+from ..scenario.settings import InteriorPointSettings
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..discrete import DiscreteProblem
+from ..scenario.settings import SolverSettings
 
 __all__ = ["constitutive_stress", "kkt_residual"]
 
@@ -55,8 +56,11 @@ def constitutive_stress(problem: DiscreteProblem, U, beta, q: float, stress_gues
     return stress, rigid
 
 
-def kkt_residual(problem: DiscreteProblem, U, beta, q, stress_guess, pressure, reaction, damage_step, rigid_tol=1e-6) -> dict:
-    """The parts of the stationarity residual (see module docstring) and their max."""
+def kkt_residual(
+    problem: DiscreteProblem, U, beta, q, stress_guess, pressure, reaction, damage_step, rigid_tol=SolverSettings.kkt_rigid
+) -> dict:
+    """The parts of the stationarity residual (see module docstring) and their max;
+    ``rigid_tol`` is :attr:`SolverSettings.kkt_rigid`."""
     mat = problem.material
     V = problem.velocity_scale()
     stress, rigid = constitutive_stress(problem, U, beta, q, stress_guess, rigid_tol, V)

@@ -3,8 +3,11 @@
 Computed from the history records of :func:`percussion.solver.continuation.run_continuation`
 (which the checkpoint keeps), so a resumed start reports its whole path. A start is
 *degraded* when any of its steps left the normal route: an interior-point step that fell
-back to Clarabel, one redone by Clarabel after ``J`` rose, one accepted as almost solved
-(by either solver), a damage step that hit its limits short of stationarity.
+back to Clarabel, one redone by Clarabel after ``J`` rose, a damage step that hit its
+limits short of stationarity. Steps accepted as *almost solved* (the solver stalled at
+the limit of the arithmetic below ``almost_tolerance``, short of ``tolerance``) are
+counted apart: they are common at the end of a fracture run, and the KKT residual of the
+answer, computed independently, says whether they matter.
 """
 
 from __future__ import annotations
@@ -40,10 +43,7 @@ class StartReport:
     def degraded(self) -> bool:
         """Any step off the normal route (see the module docstring)."""
         return bool(
-            self.routes[VelocityRoute.CLARABEL_FALLBACK]
-            or self.routes[VelocityRoute.CLARABEL_REDO]
-            or self.almost_solved
-            or self.damage_limit
+            self.routes[VelocityRoute.CLARABEL_FALLBACK] or self.routes[VelocityRoute.CLARABEL_REDO] or self.damage_limit
         )
 
     def to_dict(self) -> dict:
@@ -66,8 +66,8 @@ def start_report(history: list[dict]) -> StartReport:
 
 
 def describe_degraded(report: StartReport | dict) -> str:
-    """One phrase listing the degraded steps (empty when there are none), e.g.
-    ``"3 of 30 velocity steps fell back to Clarabel, 1 almost solved"``."""
+    """One phrase listing the degraded and almost-solved steps (empty when there are
+    none), e.g. ``"3 of 30 velocity steps fell back to Clarabel, 1 accepted as almost solved"``."""
     r = report.to_dict() if isinstance(report, StartReport) else report
     n, routes = r["velocity_steps"], r["routes"]
     parts = []

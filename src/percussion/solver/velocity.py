@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from .. import operators as op
 from ..discrete import DiscreteProblem
 from .interior_point import ConeQP, ConeQPSolver, IPMFailure, IPMStatus
-from .settings import VELOCITY_SOLVERS, ClarabelSettings, SolverSettings
+from ..scenario.settings import VELOCITY_SOLVERS, ClarabelSettings, SolverSettings
 
 __all__ = ["VelocityStep", "VelocitySolution", "VelocityRoute", "SolverFailure"]
 
