@@ -12,15 +12,8 @@ from percussion import solve
 from percussion.discrete import discretize
 from percussion.functional import strain_rate_norm
 from percussion.solver import velocity as velocity_module
-from percussion.solver.interior_point import (
-    IPMFailure,
-    IPMStatus,
-    _jdet,
-    _jordan,
-    _jordan_solve,
-    _max_step_soc,
-    _NTScaling,
-)
+from percussion.solver.cones import NTScaling, jdet, jordan, jordan_solve, max_step_soc
+from percussion.solver.interior_point import IPMFailure, IPMStatus
 from percussion.solver.report import start_report
 from percussion.solver.velocity import VelocityRoute, VelocityStep
 
@@ -35,7 +28,7 @@ def interior(rng, n):
 def test_nesterov_todd_scaling_maps_z_and_s_to_the_same_point():
     rng = np.random.default_rng(0)
     s, z = interior(rng, 50), interior(rng, 50)
-    nt = _NTScaling(s, z)
+    nt = NTScaling(s, z)
     lam = nt.apply(z)
     np.testing.assert_allclose(lam, nt.apply_inverse(s), rtol=1e-12, atol=1e-12)  # W z = W⁻¹ s
     v = rng.normal(size=(4, 50))
@@ -55,11 +48,11 @@ def test_jordan_product_and_its_inverse():
     u = np.array([[3.0], [1.0], [-2.0], [0.5]])
     v = np.array([[2.0], [0.0], [1.0], [1.0]])
     # u∘v = (u·v, u0 v1 + v0 u1) by hand
-    np.testing.assert_allclose(_jordan(u, v)[:, 0], [3 * 2 + 0 - 2 + 0.5, 3 * 0 + 2 * 1, 3 * 1 + 2 * -2, 3 * 1 + 2 * 0.5])
+    np.testing.assert_allclose(jordan(u, v)[:, 0], [3 * 2 + 0 - 2 + 0.5, 3 * 0 + 2 * 1, 3 * 1 + 2 * -2, 3 * 1 + 2 * 0.5])
     rng = np.random.default_rng(1)
     lam, r = interior(rng, 20), rng.normal(size=(4, 20))
-    np.testing.assert_allclose(_jordan(lam, _jordan_solve(lam, r)), r, rtol=1e-10, atol=1e-12)
-    assert _jdet(np.array([[5.0], [3.0], [4.0], [0.0]]))[0] == 0.0  # on the boundary
+    np.testing.assert_allclose(jordan(lam, jordan_solve(lam, r)), r, rtol=1e-10, atol=1e-12)
+    assert jdet(np.array([[5.0], [3.0], [4.0], [0.0]]))[0] == 0.0  # on the boundary
 
 
 @settings(max_examples=50, deadline=None)
@@ -67,7 +60,7 @@ def test_jordan_product_and_its_inverse():
 def test_max_step_lands_on_the_cone_boundary(seed):
     rng = np.random.default_rng(seed)
     s, ds = interior(rng, 1), rng.normal(size=(4, 1)) * 3
-    alpha = _max_step_soc(s, ds)
+    alpha = max_step_soc(s, ds)
     if np.isinf(alpha):  # the whole ray stays inside
         for a in (1.0, 10.0, 1e3):
             p = s + a * ds

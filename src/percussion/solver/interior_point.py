@@ -40,6 +40,7 @@ import qdldl
 import scipy.sparse as sp
 
 from ..scenario.settings import InteriorPointSettings
+from .cones import NTScaling, dot, jordan, jordan_solve, max_step_nonneg, max_step_soc, strictly_inside
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
 
@@ -104,119 +105,11 @@ class IPMResult:
     gap: float
 
 
-# ---------------------------------------------------------------- second-order cone algebra
-# A cone quantity is a (4, ng) array: row 0 the scalar part, rows 1–3 the vector part.
-
-
-def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Point-wise dot product of ``(k, ng)`` arrays."""
-    out = u[0] * v[0]
-    for i in range(1, u.shape[0]):
-        out += u[i] * v[i]
-    return out
-
-
-def _jdet(v: np.ndarray) -> np.ndarray:
-    """``v0² − ||v1||²`` computed as ``(v0 − ||v1||)(v0 + ||v1||)``."""
-    r = np.sqrt(_dot(v[1:], v[1:]))
-    return (v[0] - r) * (v[0] + r)
-
-
-def _jordan(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Jordan product ``u ∘ v = (uᵀv, u0 v1 + v0 u1)``."""
-    out = np.empty_like(u)
-    out[0] = _dot(u, v)
-    out[1:] = u[0] * v[1:] + v[0] * u[1:]
-    return out
-
-
-def _jordan_solve(lam: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``x`` with ``lam ∘ x = r``."""
-    x = np.empty_like(r)
-    x[0] = (lam[0] * r[0] - _dot(lam[1:], r[1:])) / _jdet(lam)
-    x[1:] = (r[1:] - x[0] * lam[1:]) / lam[0]
-    return x
-
-
-def _max_step_soc(s: np.ndarray, ds: np.ndarray) -> float:
-    """Largest ``α`` with ``s + α ds`` in every cone (``inf`` when unbounded): the
-    smallest positive root of ``jdet(s + α ds) = a α² + 2 b α + c``, computed with
-    ``s`` and ``ds`` scaled to unit size per cone (no overflow for huge directions)."""
-    ns = np.abs(s).max(axis=0)
-    nd = np.abs(ds).max(axis=0)
-    nd = np.where(nd > 0, nd, 1.0)
-    sn, dn = s / ns, ds / nd
-    a = _jdet(dn)
-    b = sn[0] * dn[0] - _dot(sn[1:], dn[1:])
-    c = _jdet(sn)
-    disc = b * b - a * c
-    ok = (disc >= 0) & ((a < 0) | (b < 0))
-    if not np.any(ok):
-        return np.inf
-    # a step α of the scaled direction is a step α ns/nd of the original one
-    return float(np.min((c[ok] / (np.sqrt(disc[ok]) - b[ok])) * ns[ok] / nd[ok]))
-
-
-def _strictly_inside(v: np.ndarray) -> bool:
-    return bool(np.all(v[0] > 0) and np.all(_jdet(v) > 0))
-
-
-def _max_step_nonneg(s: np.ndarray, ds: np.ndarray) -> float:
-    neg = ds < 0
-    return float(np.min(-s[neg] / ds[neg])) if np.any(neg) else np.inf
-
-
 def _rel(r: np.ndarray, *terms) -> float:
     """``||r||∞`` relative to the largest of ``terms`` (numbers or arrays)."""
     scale = max(float(np.abs(t).max(initial=0.0)) if isinstance(t, np.ndarray) else abs(t) for t in terms)
     return float(np.abs(r).max(initial=0.0)) / scale
 
-
-class _NTScaling:
-    """Nesterov–Todd scaling ``W = η W̄`` of each cone at ``(s, z)``: ``W z = W⁻¹ s = λ``.
-
-    ``W̄ = [[w̄0, w̄1ᵀ], [w̄1, I + w̄1w̄1ᵀ/(1 + w̄0)]]``, ``W̄⁻¹ = J W̄ J``,
-    ``W⁻² = η⁻²(2 v vᵀ − J)`` with ``v = J w̄`` and ``J = diag(1, −1, −1, −1)``."""
-
-    def __init__(self, s: np.ndarray, z: np.ndarray) -> None:
-        ds, dz = np.sqrt(_jdet(s)), np.sqrt(_jdet(z))
-        sb, zb = s / ds, z / dz
-        gamma = np.sqrt(0.5 * (1.0 + _dot(sb, zb)))
-        w = np.empty_like(s)
-        w[0] = sb[0] + zb[0]
-        w[1:] = sb[1:] - zb[1:]
-        w /= 2 * gamma
-        self.w = w
-        self.eta = np.sqrt(ds / dz)
-
-    def _apply_bar(self, v: np.ndarray) -> np.ndarray:
-        w = self.w
-        w1v1 = _dot(w[1:], v[1:])
-        out = np.empty_like(v)
-        out[0] = w[0] * v[0] + w1v1
-        out[1:] = v[1:] + (v[0] + w1v1 / (1.0 + w[0])) * w[1:]
-        return out
-
-    def apply(self, v: np.ndarray) -> np.ndarray:
-        """``W v``."""
-        return self.eta * self._apply_bar(v)
-
-    def apply_inverse(self, v: np.ndarray) -> np.ndarray:
-        """``W⁻¹ v = η⁻¹ J W̄ J v``."""
-        Jv = v.copy()
-        Jv[1:] *= -1
-        out = self._apply_bar(Jv)
-        out[1:] *= -1
-        return out / self.eta
-
-    def apply_inverse_square(self, v: np.ndarray) -> np.ndarray:
-        """``W⁻² v = η⁻²(2 (Jw̄)(Jw̄ · v) − J v)``."""
-        w = self.w
-        c = 2.0 * (w[0] * v[0] - _dot(w[1:], v[1:]))
-        out = np.empty_like(v)
-        out[0] = c * w[0] - v[0]
-        out[1:] = v[1:] - c * w[1:]
-        return out / self.eta**2
 
 
 # ---------------------------------------------------------------- the reduced system
@@ -349,7 +242,7 @@ class ConeQPSolver:
         x = np.where(free, x0, 0.0)
         e = self.strain(x)
         s = np.empty((4, ng))
-        s[0] = np.sqrt(_dot(e, e)) + st.cold_shift
+        s[0] = np.sqrt(dot(e, e)) + st.cold_shift
         s[1:] = e
         z = np.zeros((4, ng))
         z[0] = dphi(s[0])
@@ -359,9 +252,9 @@ class ConeQPSolver:
         if warm is not None:
             z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
             scale = float(np.mean(np.abs(z_w[0])))
-            s[0] = np.sqrt(_dot(e, e)) + st.warm_shift
+            s[0] = np.sqrt(dot(e, e)) + st.warm_shift
             z = z_w.copy()
-            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(_dot(z_w[1:], z_w[1:]))) + st.warm_shift * scale
+            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(dot(z_w[1:], z_w[1:]))) + st.warm_shift * scale
             sl = np.maximum(G @ x + qp.h, 0.0) + st.warm_shift
             y = np.maximum(y_w, 0.0) + st.warm_shift * scale
         nu = ng + qp.h.size
@@ -387,7 +280,7 @@ class ConeQPSolver:
             # it cannot be met in floating point. Points with t ≤ settings.rigid count as
             # rigid here (a threshold of the method, far below the KKT check's).
             z_chk = z.copy()
-            z_chk[0] = np.maximum(dphi(t), np.sqrt(_dot(z[1:], z[1:])))
+            z_chk[0] = np.maximum(dphi(t), np.sqrt(dot(z[1:], z[1:])))
             r_t_chk = np.where(t > st.rigid, dphi(t) - z_chk[0], 0.0)
             # residuals relative to the terms they balance (as a conic solver measures them)
             dual = max(_rel(r_x, 1.0, qp.c, Px, ET @ z_chk[1:].ravel(), Gy), _rel(r_t_chk, 1.0, z_chk[0]))
@@ -412,7 +305,7 @@ class ConeQPSolver:
             if factorizations == st.max_iterations:
                 break
             mu = gap / nu
-            nt = _NTScaling(s, z)
+            nt = NTScaling(s, z)
             lam = nt.apply(z)
             # blocks of W⁻² = η⁻²(2 v vᵀ − J), v = J w̄, and S = η⁻² I + c w̄1 w̄1ᵀ
             w, ieta2 = nt.w, 1.0 / nt.eta**2
@@ -442,7 +335,7 @@ class ConeQPSolver:
                     raise IPMFailure(f"the reduced Newton system is singular at iteration {it}", factorizations)
                 de = (E @ dx).reshape(3, ng)
                 ds = np.empty_like(s)
-                ds[0] = (R2 + u[0] - _dot(H_e0, de)) / kappa
+                ds[0] = (R2 + u[0] - dot(H_e0, de)) / kappa
                 ds[1:] = de
                 dz = u - nt.apply_inverse_square(ds)
                 dsl = G @ dx + R4
@@ -460,7 +353,7 @@ class ConeQPSolver:
                 return r1, r2, r3, r4, r5
 
             def direction(rc: np.ndarray, rc_l: np.ndarray, refine: int):
-                R = (-r_x, -r_t, _jordan_solve(lam, rc), -r_l, rc_l)
+                R = (-r_x, -r_t, jordan_solve(lam, rc), -r_l, rc_l)
                 d = newton(*R)
                 for _ in range(refine):  # iterative refinement on the unreduced system
                     c = newton(*residuals(R, d))
@@ -468,10 +361,10 @@ class ConeQPSolver:
                 return d
 
             def step_length(ds, dz, dsl, dy):
-                return min(_max_step_soc(s, ds), _max_step_soc(z, dz), _max_step_nonneg(sl, dsl), _max_step_nonneg(y, dy))
+                return min(max_step_soc(s, ds), max_step_soc(z, dz), max_step_nonneg(sl, dsl), max_step_nonneg(y, dy))
 
             # predictor (affine scaling), then Mehrotra's corrector
-            lamlam = _jordan(lam, lam)
+            lamlam = jordan(lam, lam)
             dx, ds, dz, dsl, dy = direction(-lamlam, -sl * y, 0)
             alpha = min(1.0, step_length(ds, dz, dsl, dy))
             gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
@@ -480,7 +373,7 @@ class ConeQPSolver:
                 # the residual lags far behind the complementarity: re-centre rather than
                 # let μ run to zero ahead of feasibility
                 sigma = max(sigma, st.sigma_min)
-            rc = -lamlam - _jordan(nt.apply_inverse(ds), nt.apply(dz))
+            rc = -lamlam - jordan(nt.apply_inverse(ds), nt.apply(dz))
             rc[0] += sigma * mu
             rc_l = -sl * y - dsl * dy + sigma * mu
             dx, ds, dz, dsl, dy = direction(rc, rc_l, st.refinement)
@@ -489,7 +382,7 @@ class ConeQPSolver:
             # shorten the step until every cone variable is strictly inside
             for _ in range(st.backtrack_tries):
                 s_new, z_new = s + alpha * ds, z + alpha * dz
-                if _strictly_inside(s_new) and _strictly_inside(z_new):
+                if strictly_inside(s_new) and strictly_inside(z_new):
                     break
                 alpha *= st.backtrack_factor
             else:
@@ -503,7 +396,7 @@ class ConeQPSolver:
             if smooth:
                 # t-stationarity restored where the dual cone allows it (z0 -> φ'(t),
                 # keeping half of z's distance to the boundary; see the note on z_chk)
-                nz1 = np.sqrt(_dot(z[1:], z[1:]))
+                nz1 = np.sqrt(dot(z[1:], z[1:]))
                 z0 = np.maximum(dphi(s[0]), nz1 + 0.5 * (z[0] - nz1))
                 safe = z0 - nz1 > st.boundary_margin * z0  # not where rounding would put z on the boundary
                 z[0, safe] = z0[safe]
