@@ -134,6 +134,7 @@ def summary(result: Result, fragments=None) -> dict:
         "degraded": degraded_steps(result),
         "almost_solved_steps": almost_solved_steps(result)[0],
         "velocity_steps": almost_solved_steps(result)[1],
+        "history": result.history,
         "energy_balance": energy_balance(result),
         "n_fragments": len(fragments),
         "fragments": fragment_dicts(result, fragments),
