@@ -16,7 +16,11 @@ exc.iterations`` → same test; ``ConeQPSolver.solve`` returning the best iterat
 a stall → ``test_a_stalled_interior_point_counts_every_factorization``; ``_continue_from``
 choosing by the saved ``objective_previous`` (the old code) →
 ``test_restart_with_changed_parameters_takes_the_lowest_state_of_the_new_problem``;
-``_continue_from`` using ``SolverSettings.floor_min`` instead of the run's → same test.
+``_continue_from`` using ``SolverSettings.floor_min`` instead of the run's → same test;
+``minima`` not merging equal points, or its gap measured from the worst point →
+``test_the_distinct_minima_are_listed...``; ``ambiguity`` comparing ``>=`` the gap →
+same test; the floor not reset after the convex stage, or held in every start →
+``test_the_new_starts_run_and_are_reported``.
 """
 
 import json
@@ -238,3 +242,54 @@ def test_a_nested_setting_changes_what_the_solver_does():
 
     r = solve(s)
     assert all(rec["velocity_route"] == VelocityRoute.CLARABEL_FALLBACK and rec["ip_iterations"] == 2 for rec in r.history)
+
+
+def test_the_distinct_minima_are_listed_and_a_close_rival_with_other_pieces_is_flagged():
+    """The summary lists every start's end point once, lowest J first, with its gap and its
+    pieces; a state found by two starts is one point; a rival within 0.5 % of the best J with
+    another piece count makes the prediction uncertain, one farther away does not."""
+    from percussion import solve
+    from percussion.output.report import AMBIGUITY_GAP, ambiguity, minima
+
+    r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"]}))
+    p = r.problem
+    rebound = -p.U_before  # the whole bar rebounding rigidly, unbroken: one piece
+    states = dict(r.start_states)
+    states["copy"] = (r.U.copy(), r.beta.copy())
+    states["rigid"] = (rebound, p.beta_before.copy())
+    r.start_states = states
+    points = minima(r)
+    assert [pt["starts"] for pt in points] == [["direct", "copy"], ["rigid"]]
+    J_rigid = objective(p, rebound, p.beta_before, 1.01)
+    assert points[1]["objective"] == pytest.approx(J_rigid, rel=1e-12)
+    assert points[1]["gap"] == pytest.approx((J_rigid - r.objective) / r.objective, rel=1e-12)
+    assert points[1]["n_fragments"] == 1 and points[1]["fragments"][0]["motion"] == "rebounds"
+    assert points[0]["gap"] == 0.0 and points[0]["objective"] == r.objective
+    # the rule, on hand-made points
+    near = {"starts": ["b"], "gap": 0.9 * AMBIGUITY_GAP, "n_fragments": 3}
+    far = {"starts": ["c"], "gap": 1.1 * AMBIGUITY_GAP, "n_fragments": 3}
+    best = {"starts": ["a"], "gap": 0.0, "n_fragments": 5}
+    assert "start 'b'" in ambiguity([best, near]) and "3 piece(s) instead of 5" in ambiguity([best, near])
+    assert ambiguity([best, far]) == "" and ambiguity([best, dict(near, n_fragments=5)]) == ""
+
+
+def test_the_new_starts_run_and_are_reported(tmp_path):
+    """'convex' solves λ = 0 first (its first stage's records say q = 1 and their J has no
+    concave term), then the full problem with the floor started again; 'homotopy' holds the
+    floor until J settles. Both end at stationary points of the full problem."""
+    from percussion import solve
+
+    r = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["convex", "homotopy"]}))
+    by = {s["name"]: s for s in r.starts}
+    assert set(by) == {"convex", "homotopy"} and all(s["converged"] for s in by.values())
+    convex = [h for h in r.history if h["start"] == "convex"]
+    first, full = [h for h in convex if h["stage"] == 0], [h for h in convex if h["stage"] == 1]
+    assert first and full and all(h["q"] == 1.0 for h in first) and all(h["q"] == 1.01 for h in full)
+    assert full[0]["floor"] == SolverSettings().floor_start  # the floor starts again
+    homotopy = [h for h in r.history if h["start"] == "homotopy"]
+    floors = [h["floor"] for h in homotopy]
+    assert any(a == b for a, b in zip(floors, floors[1:]))  # held at some level
+    assert floors == sorted(floors, reverse=True)
+    for name in ("convex", "homotopy"):
+        U, beta = r.start_states[name]
+        assert by[name]["objective"] == pytest.approx(objective(r.problem, U, beta, 1.01), rel=1e-12)

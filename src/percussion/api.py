@@ -129,4 +129,5 @@ def solve(
         ]
         + [{"name": name, "failed": message} for name, message in failures.items()],
         start=best.name,
+        start_states={o.name: (o.U, o.beta) for o in outputs},
     )

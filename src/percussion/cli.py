@@ -122,10 +122,14 @@ def _run(args) -> int:
         print(f"percussion: warning: {warning}", file=sys.stderr)
     written = write_outputs(result, out)
     s = written["summary"]
+    if s["ambiguity"]:
+        print(f"percussion: warning: {s['ambiguity']} (summary.json -> minima)", file=sys.stderr)
     for name, what in s["degraded"].items():
         print(f"percussion: warning: start '{name}' took degraded steps: {what} (see docs/troubleshooting.md)",
               file=sys.stderr)
     degraded = f", DEGRADED steps in {len(s['degraded'])} start(s)" if s["degraded"] else ""
+    if s["ambiguity"]:
+        degraded += ", PIECE COUNT UNCERTAIN"
     if s["almost_solved_steps"]:
         degraded += f" ({s['almost_solved_steps']} of {s['velocity_steps']} velocity steps almost solved)"
     print(

@@ -6,7 +6,7 @@ regimes and files are computed from it by the post-processing and output stages.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -36,6 +36,14 @@ class Result:
     history: list = field(default_factory=list)
     starts: list = field(default_factory=list)  # per start: name, objective, iterations, ...
     start: str = ""  # the start that gave the lowest J
+    # (U, β) where each finished start ended, by name: the other stationary points found
+    start_states: dict = field(default_factory=dict)
+
+    def at_start(self, name: str) -> "Result":
+        """This result with ``U+, β+`` (and so ``J``, fragments, regime) of the start ``name``
+        instead of the best; the multipliers and diagnostics stay the best start's."""
+        U, beta = self.start_states[name]
+        return replace(self, U=U, beta=beta, start=name)
 
     @property
     def mesh(self):

@@ -28,6 +28,8 @@ from .vtu import write_vtu
 __all__ = [
     "summary",
     "degraded_steps",
+    "minima",
+    "ambiguity",
     "write_outputs",
     "clear_outputs",
     "regime",
@@ -38,6 +40,11 @@ __all__ = [
 ]
 
 FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
+# stationary points whose J is within this relative gap of the best are close enough in
+# J for the prediction to be in doubt when their pieces differ
+AMBIGUITY_GAP = 0.005
+# two starts ending within this relative gap of J, with the same pieces, found one point
+SAME_POINT = 1e-6
 
 OUTPUT_FILES = (
     "summary.json",
@@ -103,6 +110,61 @@ def almost_solved_steps(result: Result) -> tuple[int, int]:
     return sum(r["almost_solved"] for r in reports), sum(r["velocity_steps"] for r in reports)
 
 
+def minima(result: Result, fragments=None) -> list[dict]:
+    """The distinct stationary points the starts ended at, lowest ``J`` first: ``J``, its
+    relative ``gap`` to the best, ``n_fragments``, each piece's area, velocity and motion,
+    the regime, and the ``starts`` that found it. Starts whose ``J`` agree to
+    :data:`SAME_POINT` with the same number of pieces count as one point."""
+    points: list[dict] = []
+    best = result.objective
+    for start in sorted(result.start_states, key=lambda n: result.at_start(n).objective):
+        r = result if start == result.start else result.at_start(start)
+        J = r.objective
+        if start == result.start and fragments is not None:
+            frags = fragments
+        else:
+            frags, _ = find_fragments(r.mesh, r.beta, r.U_plus, FRAGMENT_THRESHOLD)
+        same = [
+            p for p in points
+            if abs(p["objective"] - J) <= SAME_POINT * abs(best) and p["n_fragments"] == len(frags)
+        ]
+        if same:
+            same[0]["starts"].append(start)
+            continue
+        motions = fragment_motions(r, frags)
+        points.append(
+            {
+                "starts": [start],
+                "objective": J,
+                "gap": (J - best) / abs(best) if best else 0.0,
+                "n_fragments": len(frags),
+                "regime": regime(r)["regime"],
+                "fragments": [
+                    {"area": float(f.area), "velocity": [float(v) for v in f.velocity], "motion": m["motion"],
+                     "rotates": m["rotates"]}
+                    for f, m in zip(frags, motions)
+                ],
+            }
+        )
+    return points
+
+
+def ambiguity(points: list[dict]) -> str:
+    """A sentence when a stationary point within :data:`AMBIGUITY_GAP` of the best has
+    another number of pieces (the prediction is then in doubt); empty otherwise."""
+    if not points:
+        return ""
+    best = points[0]
+    rivals = [p for p in points[1:] if p["gap"] <= AMBIGUITY_GAP and p["n_fragments"] != best["n_fragments"]]
+    if not rivals:
+        return ""
+    p = rivals[0]
+    return (
+        f"start '{p['starts'][0]}' ended {100 * p['gap']:.2g} % above the best J with "
+        f"{p['n_fragments']} piece(s) instead of {best['n_fragments']}: the piece count is not certain"
+    )
+
+
 def summary(result: Result, fragments=None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
     :func:`find_fragments` when the caller has them already."""
@@ -132,6 +194,9 @@ def summary(result: Result, fragments=None) -> dict:
         "start": result.start,
         "starts": result.starts,
         "degraded": degraded_steps(result),
+        "minima": (found := minima(result, fragments)),
+        "minima_spread": (found[-1]["gap"] if found else 0.0),
+        "ambiguity": ambiguity(found),
         "almost_solved_steps": almost_solved_steps(result)[0],
         "velocity_steps": almost_solved_steps(result)[1],
         "history": result.history,

@@ -29,7 +29,7 @@ from .model import (
     ScenarioError,
     Segment,
 )
-from .settings import STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
+from .settings import KERNELS, STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 
 
 _Convert = Callable[[_Context, str, Any], Any]
@@ -123,6 +123,15 @@ def _velocity_solver(ctx: _Context, path: str, value: Any) -> str:
             path,
             f"{path} = {show(name)} is not a known velocity solver: they are "
             f"{', '.join(map(repr, VELOCITY_SOLVERS))}",
+        )
+    return name
+
+
+def _kernels(ctx: _Context, path: str, value: Any) -> str:
+    name = _string(ctx, path, value)
+    if name not in KERNELS:
+        raise ctx.error(
+            path, f"{path} = {show(name)} is not a known kernel set: they are {', '.join(map(repr, KERNELS))}"
         )
     return name
 
@@ -246,6 +255,8 @@ _SECTIONS: dict[str, _Section] = {
             "floor_start": _Key(_float, rule=_POSITIVE),
             "floor_min": _Key(_float, rule=_POSITIVE),
             "floor_factor": _Key(_float, rule=_OPEN_UNIT),
+            "hold_tolerance": _Key(_float, rule=_POSITIVE),
+            "hold_max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
             "jump": _Key(_float, rule=_POSITIVE),
             "kkt_rigid": _Key(_float, rule=_POSITIVE),
             "starts": _Key(_starts),
@@ -271,6 +282,7 @@ _SECTIONS: dict[str, _Section] = {
                         "balance": _Key(_float, rule=_POSITIVE),
                         "sigma_min": _Key(_float, rule=_CLOSED_UNIT),
                         "boundary_margin": _Key(_float, rule=_POSITIVE),
+                        "kernels": _Key(_kernels),
                     },
                 ),
             ),

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 __all__ = [
+    "KERNELS",
     "STARTS",
     "VELOCITY_SOLVERS",
     "InteriorPointSettings",
@@ -29,12 +30,20 @@ __all__ = [
 ]
 
 #: The starting paths of the solver: ``continuation`` along ``q_path`` (the paper's
-#: path), ``direct`` straight at the final ``q`` from ``U = U-``, ``β = β-``.
-STARTS = ("continuation", "direct")
+#: path); ``direct`` straight at the final ``q`` from ``U = U-``, ``β = β-``; ``convex``
+#: the convex problem first (``q = 1``, ``λ = 0``: no concave term), then the full
+#: problem at the final ``q`` from its solution, the tangent floor starting again at
+#: ``floor_start``; ``homotopy`` straight at the final ``q`` with the floor held at each
+#: level until ``J`` settles (graduated non-convexity: the floor smooths the concave term).
+STARTS = ("continuation", "direct", "convex", "homotopy")
 
 #: The solvers of a velocity step: ``interior-point`` (the structured method, Clarabel
 #: when it fails) or ``clarabel`` (the general conic solver for every step).
 VELOCITY_SOLVERS = ("interior-point", "clarabel")
+
+#: The implementations of the interior point's point-wise work: ``numba`` (fused compiled
+#: loops, :mod:`percussion.solver.kernels`) or ``numpy`` (vectorized, the reference).
+KERNELS = ("numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -64,7 +73,11 @@ class InteriorPointSettings:
     ``balance``, ``sigma_min``: when the residual exceeds the relative gap ``balance``
     times, the centring parameter is at least ``sigma_min``; ``boundary_margin``: after
     each step ``z0`` is reset to ``φ'(t)`` where that keeps ``z0 − ||z1||`` above this
-    fraction of ``z0`` (not where rounding would put ``z`` on the cone boundary)."""
+    fraction of ``z0`` (not where rounding would put ``z`` on the cone boundary);
+    ``kernels``: the implementation of the point-wise and cell-wise work of each iteration
+    (:data:`KERNELS`): ``"numba"``, fused compiled loops (compiled on first use and
+    cached; numpy with a warning where numba cannot be imported), or ``"numpy"``, the
+    vectorized reference — the same method, results equal to rounding."""
 
     tolerance: float = 1e-9
     rough_tolerance: float = 1e-6
@@ -82,6 +95,7 @@ class InteriorPointSettings:
     balance: float = 100.0
     sigma_min: float = 0.1
     boundary_margin: float = 1e-8
+    kernels: str = "numba"
 
 
 #: Clarabel settings tried, in turn, when the default ones stall.
@@ -135,7 +149,10 @@ class SolverSettings:
     ``stage_max_iterations``: of each intermediate stage; ``floor_start``,
     ``floor_min``, ``floor_factor``: the tangent floor of the concave term (in ``V/h̄``),
     multiplied by ``floor_factor`` each outer iteration from ``floor_start`` down to
-    ``floor_min``; ``jump``: a relative rise of ``J`` after an *almost solved*
+    ``floor_min``; ``hold_tolerance``, ``hold_max_iterations``: the ``homotopy`` start
+    lowers the floor once the relative change of ``J`` is below ``hold_tolerance``, or
+    after ``hold_max_iterations`` outer iterations at one level; ``jump``: a relative
+    rise of ``J`` after an *almost solved*
     interior-point step beyond which the step is redone by Clarabel (rounding-level rises
     at the end of a run are 1e-7–4e-6); ``kkt_rigid``: strain-rate norm (in ``V/h̄``)
     below which the KKT check treats a Gauss point as rigid; ``starts``: the starting
@@ -152,9 +169,11 @@ class SolverSettings:
     floor_start: float = 1e-2
     floor_min: float = 1e-10
     floor_factor: float = 0.1
+    hold_tolerance: float = 1e-4
+    hold_max_iterations: int = 5
     jump: float = 1e-3
     kkt_rigid: float = 1e-6
-    starts: tuple[str, ...] = STARTS
+    starts: tuple[str, ...] = ("continuation", "direct")
     velocity_solver: str = "interior-point"
     interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)
     clarabel: ClarabelSettings = field(default_factory=ClarabelSettings)

@@ -46,11 +46,16 @@ __all__ = [
 ]
 
 
-def _start_path(name: str, q_path: tuple[float, ...]) -> tuple[float, ...]:
+def _start_state(name: str, state: SolverState, q_path: tuple[float, ...]) -> SolverState:
+    """The initial ``state`` set up for start ``name`` (see :data:`STARTS`)."""
     if name == "continuation":
-        return tuple(q_path)
+        return replace(state, q_path=tuple(q_path))
     if name == "direct":
-        return (q_path[-1],)
+        return replace(state, q_path=(q_path[-1],))
+    if name == "convex":
+        return replace(state, q_path=(1.0, q_path[-1]), convex_stages=1)
+    if name == "homotopy":
+        return replace(state, q_path=(q_path[-1],), hold_floor=True)
     raise ValueError(f"unknown start {name!r}; known starts: {', '.join(STARTS)}")
 
 
@@ -89,8 +94,9 @@ def solve_problem(
     names = list(dict.fromkeys(settings.starts if starts is None else starts))
     if len(q_path) == 1 and "continuation" in names and "direct" in names:
         names.remove("direct")  # the same path twice
+    blank = initial_state(problem, settings)
     for s in names:
-        _start_path(s, q_path)
+        _start_state(s, blank, q_path)
     finished: dict[str, SolveOutput] = {}
     plan: dict[str, SolverState] = {}
 
@@ -110,7 +116,7 @@ def solve_problem(
             names = ["restart"]
     for name in names:
         if name not in finished and name not in plan:
-            plan[name] = replace(initial_state(problem, settings), q_path=_start_path(name, q_path))
+            plan[name] = _start_state(name, initial_state(problem, settings), q_path)
 
     lock = threading.Lock()
     failures: dict[str, str] = {}

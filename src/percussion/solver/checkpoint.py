@@ -29,7 +29,12 @@ class CheckpointError(ValueError):
 @dataclass
 class SolverState:
     """Where the continuation stands. ``stage`` indexes ``q_path``; ``iteration`` counts
-    the outer iterations done in that stage; ``floor`` is the current tangent floor."""
+    the outer iterations done in that stage; ``floor`` is the current tangent floor.
+
+    How the start runs: the first ``convex_stages`` stages solve the convex problem
+    (``λ = 0``: no concave term), and the floor is reset to ``floor_start`` when the first
+    full stage begins; with ``hold_floor`` the floor is lowered only once ``J`` has settled
+    at the present one (``floor_iterations`` counts the iterations made there)."""
 
     U: np.ndarray
     beta: np.ndarray
@@ -37,6 +42,9 @@ class SolverState:
     stage: int = 0
     iteration: int = 0
     floor: float = 0.0
+    convex_stages: int = 0
+    hold_floor: bool = False
+    floor_iterations: int = 0
     objective_previous: float = float("inf")
     stage_done: bool = False
     history: list = field(default_factory=list)

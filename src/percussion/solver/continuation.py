@@ -19,7 +19,7 @@ every outer iteration the state is written to a checkpoint.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -97,8 +97,7 @@ def run_continuation(
     t0 = time.perf_counter() - state.elapsed_s
     damage = DamageStep(problem, settings.damage)
     es = problem.velocity_scale() / problem.mesh.h
-    # the floor only matters for the concave term: without it (λ = 0) it is reached
-    no_floor = problem.material.lam == 0
+    convex_problem = replace(problem, material=replace(problem.material, lam=0.0))
     while state.stage < len(state.q_path):
         final = state.stage == len(state.q_path) - 1
         if state.stage_done:
@@ -107,11 +106,17 @@ def run_continuation(
             state.stage += 1
             state.iteration, state.stage_done = 0, False
             state.objective_previous = float("inf")
+            if state.stage == state.convex_stages > 0:  # the full problem after the convex one
+                state.floor, state.floor_iterations = settings.floor_start, 0
             continue
         q = state.q
         tol = settings.tolerance if final else max(settings.tolerance, settings.stage_tolerance)
         limit = settings.max_iterations if final else settings.stage_max_iterations
-        step = VelocityStep(problem, q, settings)
+        # the convex stages of the 'convex' start: the same problem without the concave term
+        stage_problem = convex_problem if state.stage < state.convex_stages else problem
+        # the floor only matters for the concave term: without it (λ = 0) it is reached
+        no_floor = stage_problem.material.lam == 0
+        step = VelocityStep(stage_problem, q, settings)
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
@@ -124,7 +129,7 @@ def run_continuation(
                 exact = final and (_at_floor(state.floor, settings) or no_floor)
                 tol_ip = None if exact else settings.interior_point.rough_tolerance
                 sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=tol_ip)
-                U_new, dmg, J = _damage_and_objective(problem, damage, sol, q, beta)
+                U_new, dmg, J = _damage_and_objective(stage_problem, damage, sol, q, beta)
                 if (
                     sol.route is VelocityRoute.INTERIOR_POINT
                     and sol.status is IPMStatus.ALMOST_SOLVED
@@ -137,12 +142,12 @@ def run_continuation(
                     sol = step.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_REDO)
                     sol.ip_iterations = stalled.ip_iterations
                     sol.note = f"an almost-solved interior point raised J by {(J - state.objective_previous) / abs(state.objective_previous):.1e}"
-                    U_new, dmg, J = _damage_and_objective(problem, damage, sol, q, beta)
+                    U_new, dmg, J = _damage_and_objective(stage_problem, damage, sol, q, beta)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
             U, beta = U_new, dmg.beta
             _check_finite(where, U, beta, J)
-            kkt = kkt_residual(problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
+            kkt = kkt_residual(stage_problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
             change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
             state.iteration += 1
             record = {
@@ -174,7 +179,11 @@ def run_continuation(
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
             state.cone_duals, state.inequality_duals = sol.duals if sol.duals is not None else (None, None)
             state.kkt, state.objective_previous = kkt, J
-            state.floor = max(state.floor * settings.floor_factor, settings.floor_min)
+            state.floor_iterations += 1
+            settled = change <= settings.hold_tolerance or state.floor_iterations >= settings.hold_max_iterations
+            if not state.hold_floor or settled:
+                state.floor = max(state.floor * settings.floor_factor, settings.floor_min)
+                state.floor_iterations = 0
             state.converged = bool(done and final)
             state.stage_done = done or stuck or (not final and state.iteration >= limit)
             state.history.append(record)
