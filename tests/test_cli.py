@@ -1,4 +1,10 @@
-"""The command line: outputs of a run, exit codes, clear errors."""
+"""The command line: outputs of a run, exit codes, clear errors.
+
+test_summary_terms_are_those_of_the_written_fields was checked against these mutations
+(each made in ``src/``, a scratch copy, seen to fail, undone): ``functional.contact``
+``λs/4``; ``functional.kinetic`` × 1.01; ``discrete``: contact mass with ``2 λs``;
+``operators``: mass matrix × 1.01.
+"""
 
 import json
 
@@ -6,6 +12,7 @@ import meshio
 import numpy as np
 import pytest
 
+import by_hand
 from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
 
 from percussion.cli import main
@@ -48,7 +55,6 @@ def test_run_writes_the_summary_contract(run_dir):
     assert SUMMARY_KEYS <= set(s)
     assert s["mesh"] == {"n_elements": 40, "n_nodes": 63, "h": pytest.approx(np.sqrt(200 * 100))}
     assert set(s["constraint_violation"]) >= {"divergence", "contact", "damage_bounds"}
-    assert s["objective"] == pytest.approx(sum(s["objective_terms"].values()), rel=1e-12)
     assert s["kinetic_energy_after"] <= s["kinetic_energy_before"]
     # 1.5625 m/s: the tiny bar rebounds whole (SPEC §5), one piece moving up rigidly
     assert s["n_fragments"] == 1 and s["damaged_area_fraction"] == 0.0
@@ -71,6 +77,30 @@ def test_run_writes_fields_and_pictures(run_dir):
     for name in ("damage.png", "velocity.png", "divergence.png", "fragments.png", "lines.png", "lines.csv",
                  "checkpoint.npz"):
         assert (d / "out" / name).stat().st_size > 1000
+
+
+def test_summary_terms_are_those_of_the_written_fields(run_dir):
+    """The kinetic, contact and cohesion terms of summary.json recomputed by hand from
+    result.vtu (U+, U-, β+ on its rectangles; tests/by_hand.py) and the scenario's
+    obstacles; the bar rebounds rigidly, so they are all of J but the concave term at
+    the rigid points' rounding-level strain rates."""
+    d, _ = run_dir
+    s = json.loads((d / "out" / "summary.json").read_text())
+    m = meshio.read(d / "out" / "result.vtu")
+    X, cells = m.points[:, :2], m.cells_dict["quad"]
+    U, U_before, beta = m.point_data["U_plus"][:, :2], m.point_data["U_before"][:, :2], m.point_data["beta_plus"]
+    scenario = load(d / "tiny.toml")
+    mat, terms = scenario.material, s["objective_terms"]
+    kinetic = mat.rho / 2 * by_hand.integral_of_square(X, cells, U - U_before)
+    contact = sum(
+        o.lambda_s / 2 * by_hand.edge_integral_of_square(X, by_hand.edges_on_segment(X, cells, o.segment), U + U_before)
+        for o in scenario.obstacles
+    )
+    cohesion = 2 * mat.w * by_hand.integral(X, cells, 1 - beta)
+    assert terms["kinetic"] == pytest.approx(kinetic, rel=1e-12)
+    assert terms["contact"] == pytest.approx(contact, rel=1e-12)
+    assert terms["cohesion"] == pytest.approx(cohesion, abs=1e-12 * kinetic)
+    assert s["objective"] == pytest.approx(kinetic + contact + cohesion, rel=1e-6)
 
 
 def test_bad_scenario_file_exits_2_with_a_message(tmp_path, capsys):

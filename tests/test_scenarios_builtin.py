@@ -1,5 +1,11 @@
 """The built-in scenarios: they load with the paper's values, and coarse versions solve
-(energy, constraints, clamps and the impulse balance checked)."""
+(energy, constraints, clamps and the impulse balance checked).
+
+The impulse balances were checked against these mutations (each made in ``src/``, a
+scratch copy, seen to fail, undone): ``discrete``: contact mass with ``2 λs``
+(test_coarse_bar_impulse_balances, both); ``operators``: mass matrix × 1.01 (both bars
+and the slab); ``operators.facet_load``: ``0.6 ℓ`` per node instead of ``ℓ/2`` (the
+slab)."""
 
 import dataclasses
 import tomllib
@@ -7,6 +13,7 @@ import tomllib
 import numpy as np
 import pytest
 
+import by_hand
 from conftest import check_invariants
 from percussion import solve
 from percussion.post.energy import energy_balance
@@ -118,55 +125,24 @@ def test_coarse_light_bar_rebounds_whole(coarse):
     assert motion["contact_normal_velocity"] == pytest.approx(12500.0, rel=1e-3)
 
 
-def slab_momentum_balance(r):
-    """Total momentum after, applied impulse, clamp reaction: each summed over the nodes.
-
-    The clamp reaction ``R`` (the percussion the clamps apply to the body) is the
-    residual, on the clamped dofs, of the discrete momentum balance
-    ``ρM(U − U-) + MΓ(U + U-) − F + Bᵀ(wΣ) − Dᵀ(|K|p) + Cᵀr_N = R`` (zero on the free
-    dofs; SPEC §1, with the constitutive stress of ``solver/kkt.py``). Summed over the
-    nodes, the internal and pressure terms vanish (a translation has no strain rate), so
-    ``∫ρU+ − ∫ρU- = ΣF + ΣR`` (+ contact percussions, none here).
-    """
-    p = r.problem
-    stress, _ = constitutive_stress(p, r.U, r.beta, r.q, r.stress, 1e-6, p.velocity_scale())
-    inertia = p.material.rho * (p.mass @ (r.U - p.U_before))
-    internal = p.strain_rate.T @ (p.weights[:, None] * stress).ravel()
-    pressure = -(p.mean_divergence.T @ (p.mesh.cell_areas * r.pressure))
-    residual = inertia + internal + pressure - p.external_load  # no obstacle: no contact terms
-    clamp = np.zeros_like(residual)
-    clamp[p.clamped_dofs] = residual[p.clamped_dofs]
-    free = np.zeros(residual.size, dtype=bool)
-    free[p.free_dofs] = True
-    total = lambda f: f.reshape(-1, 2).sum(axis=0)  # noqa: E731
-    return total(p.material.rho * (p.mass @ r.U)), total(p.external_load), total(clamp), np.where(free, residual, 0.0)
+@pytest.mark.parametrize("name", ["falling-bar", "falling-bar-light"])
+def test_coarse_bar_impulse_balances(coarse, name):
+    """Change of momentum = percussion of the obstacles (tests/by_hand.py: the momentum
+    and the ``λs`` part by hand from U±, the reactions from the solver's multipliers)."""
+    r = coarse[name]
+    change, external, obstacles = by_hand.impulse_balance(r)
+    assert np.all(external == 0.0)
+    momentum_before = r.problem.material.rho * by_hand.integral(r.mesh.nodes, r.mesh.cells, np.abs(r.U_before[:, 1]))
+    assert change[1] > 0.9 * momentum_before  # stopped, and partly sent back up
+    np.testing.assert_allclose(change, obstacles, rtol=0, atol=1e-6 * momentum_before)
 
 
-def test_coarse_slab_clamps_hold_and_the_impulse_balances(coarse):
-    r = coarse["slab-impact"]
-    x = r.mesh.nodes[:, 0]
-    clamped = np.isclose(x, 0.0) | np.isclose(x, 1524.0)
-    assert clamped.sum() == 2 * 5
-    assert np.all(r.U_plus[clamped] == 0.0)  # exactly
-    assert np.all(r.U_before == 0.0)
-    momentum, impulse, clamp, free_residual = slab_momentum_balance(r)
-    np.testing.assert_allclose(impulse, [0.0, -300.0 * 152.4], rtol=1e-12)  # P × loaded width, per mm of depth
-    # ∫ρU+ = applied impulse + clamp reactions (U- = 0, no contact), to the solver's accuracy:
-    # what is left over is exactly the momentum residual summed over the free dofs (the
-    # internal forces sum to zero), small by the KKT residual
-    free_sum = free_residual.reshape(-1, 2).sum(axis=0)
-    np.testing.assert_allclose(momentum - impulse - clamp, free_sum, atol=1e-9 * abs(impulse[1]))
-    assert r.kkt["momentum"] < 1e-4
-    np.testing.assert_allclose(momentum, impulse + clamp, atol=5e-4 * abs(impulse[1]))
-    # the clamps push up, and carry part of the blow only: the slab moves down
-    assert 0 < clamp[1] < abs(impulse[1]) and momentum[1] < 0
-    # each clamp pushes up (the two carry nearly half each: the coarse solution is not exactly symmetric)
-    held = np.unique(r.problem.clamped_dofs // 2)
-    for side in (held[x[held] < 1.0], held[x[held] > 1523.0]):
-        assert 0.4 * clamp[1] < slab_residual_at(r, side)[1] < 0.6 * clamp[1]
-
-
-def slab_residual_at(r, nodes):
+def clamp_reaction(r, nodes):
+    """The percussion the clamps apply to the body at ``nodes``, summed: the clamped dofs'
+    part of the discrete momentum balance
+    ``ρM(U − U-) + Bᵀ(wΣ) − Dᵀ(|K|p) − F`` (SPEC §1, the constitutive stress of
+    ``solver/kkt.py``; no obstacle here). Clamps are the one percussion with no multiplier
+    of its own: this is the stress that the clamped nodes carry."""
     p = r.problem
     stress, _ = constitutive_stress(p, r.U, r.beta, r.q, r.stress, 1e-6, p.velocity_scale())
     res = (
@@ -176,3 +152,26 @@ def slab_residual_at(r, nodes):
         - p.external_load
     ).reshape(-1, 2)
     return res[np.unique(nodes)].sum(axis=0)
+
+
+def test_coarse_slab_clamps_hold_and_the_impulse_balances(coarse):
+    """Momentum after (by hand) = the blow (``P ×`` the struck width, by hand) + the clamp
+    reactions: the free nodes are in equilibrium, summed, to the solver's accuracy."""
+    r = coarse["slab-impact"]
+    x = r.mesh.nodes[:, 0]
+    clamped = np.isclose(x, 0.0) | np.isclose(x, 1524.0)
+    assert clamped.sum() == 2 * 5
+    assert np.all(r.U_plus[clamped] == 0.0)  # exactly
+    assert np.all(r.U_before == 0.0)
+    change, impulse, obstacles = by_hand.impulse_balance(r)
+    np.testing.assert_allclose(impulse, [0.0, -300.0 * 152.4], rtol=1e-12)  # P × loaded width, per mm of depth
+    assert np.all(obstacles == 0.0)
+    held = np.unique(r.problem.clamped_dofs // 2)
+    clamp = clamp_reaction(r, held)
+    assert r.kkt["momentum"] < 1e-4
+    np.testing.assert_allclose(change, impulse + clamp, atol=5e-4 * abs(impulse[1]))
+    # the clamps push up, and carry part of the blow only: the slab moves down
+    assert 0 < clamp[1] < abs(impulse[1]) and change[1] < 0
+    # each clamp pushes up (the two carry nearly half each: the coarse solution is not exactly symmetric)
+    for side in (held[x[held] < 1.0], held[x[held] > 1523.0]):
+        assert 0.4 * clamp[1] < clamp_reaction(r, side)[1] < 0.6 * clamp[1]

@@ -1,12 +1,26 @@
-"""The collision solver against closed forms and invariants (SPEC §1, §3)."""
+"""The collision solver against closed forms and invariants (SPEC §1, §3).
+
+Mutations checked against the rigid limit (with its J by hand) and the bar's J
+recomputed by hand (tests/by_hand.py): each made in ``src/`` (a scratch copy), the
+tests seen to fail, the change undone.
+
+- ``functional.contact`` ``λs/4``, ``functional.kinetic`` × 1.01, ``discrete``: contact mass
+  with ``2 λs``, ``operators``: mass × 1.01: test_rigid_limit_restitution (all seven),
+  test_falling_bar_breaks_*
+- ``functional.cohesion`` ``w``, ``damage_viscosity`` ``c/2``, ``plastic_dissipation``
+  ``β`` for ``(β- + β)/2``, ``concave_dissipation`` exponent ``r + 0.01``, ``operators``
+  ``Exy`` for ``√2 Exy``, ``facet_mass`` lumped: test_falling_bar_breaks_*
+- ``discrete``: contact normals zeroed (``U·N ≤ 0`` ignored), and the test's own
+  ``restitution`` without its ``max(0, …)``: test_rigid_limit_restitution[stops: …] (three)
+"""
 
 import numpy as np
 import pytest
 
+import by_hand
 from conftest import BLOCK, SMALL_BAR, check_invariants, make
 from percussion import solve
 from percussion.discrete import discretize
-from percussion.functional import objective
 from percussion.mesh import build_mesh, from_arrays
 from percussion.solver import solve_problem
 from percussion.solver.damage import DamageStep
@@ -17,12 +31,23 @@ def restitution(V, m, lambda_s_A):
     return V * max(0.0, (lambda_s_A - m) / (lambda_s_A + m))
 
 
-@pytest.mark.parametrize(
-    "rho, lambda_s, regime",
-    [(1e-3, 1.0, "heavy: stops"), (1e-3, 0.5, "heavy: stops"), (1e-4, 1.0, "light: rebounds"), (1e-5, 1.0, "light")],
-)
-def test_rigid_limit_restitution(rho, lambda_s, regime):
-    """λ = 0, q = 1, μ large, w huge: the block moves rigidly with the closed-form speed."""
+# (rho, lambda_s): the block is 100 x 50, so m = 5000 rho and A = 100; it rebounds when
+# λs A > m and stops on the obstacle (the max(0, …) branch, U·N ≤ 0 active) when λs A < m
+RIGID_LIMIT = {
+    "rebounds: λs A = 2000 m": (1e-5, 1.0),
+    "rebounds: λs A = 200 m": (1e-4, 1.0),
+    "rebounds: λs A = 20 m": (1e-3, 1.0),
+    "rebounds: λs A = 10 m": (1e-3, 0.5),
+    "stops: λs A = 0.6 m": (1e-2, 0.3),
+    "stops: λs A = 0.4 m": (1e-3, 0.02),
+    "stops: λs A = 0.2 m": (1e-1, 1.0),
+}
+
+
+@pytest.mark.parametrize("rho, lambda_s", list(RIGID_LIMIT.values()), ids=list(RIGID_LIMIT))
+def test_rigid_limit_restitution(rho, lambda_s):
+    """λ = 0, q = 1, μ large, w huge: the block moves rigidly with the closed-form speed,
+    and ``J`` is that of the rigid motion, by hand: ``m/2 (u + V)² + λs A/2 (u − V)²``."""
     obstacle = dict(BLOCK["obstacles"][0], lambda_s=lambda_s)
     s = make(BLOCK, material={"rho": rho}, obstacles=[obstacle])
     r = solve(s)
@@ -32,10 +57,12 @@ def test_rigid_limit_restitution(rho, lambda_s, regime):
     U = r.U_plus
     assert r.converged
     assert np.abs(U[:, 0]).max() <= 1e-6 * V
-    np.testing.assert_allclose(U[:, 1], expected, atol=0.01 * V)
-    if expected > 0:
-        np.testing.assert_allclose(U[:, 1], expected, rtol=0.01)
+    np.testing.assert_allclose(U[:, 1], expected, rtol=1e-9, atol=1e-6 * V)
     assert np.all(r.beta_plus == 1.0)
+    # the cohesion term 2w∫(1 − β) with β = 1 is rounding times 2w = 2e12
+    rounding = 2 * s.material.w * 5000.0 * np.finfo(float).eps
+    J = m / 2 * (expected + V) ** 2 + lambda_s * A / 2 * (expected - V) ** 2
+    assert r.objective == pytest.approx(J, rel=1e-9, abs=rounding)
 
 
 def test_damage_threshold_for_a_uniform_strain_rate():
@@ -72,10 +99,12 @@ def test_falling_bar_breaks_and_satisfies_the_invariants(bar_result):
     check_invariants(r)
     assert r.converged and r.kkt["total"] < 1e-4
     assert r.beta_plus.min() == 0.0  # fractures: β+ = 0 somewhere
-    # J at the answer is the lowest of the starts, and matches a recomputation
+    # J at the answer is the lowest of the starts, and J of (U+, β+) recomputed by hand
+    # (tests/by_hand.py: Q1 on rectangles, without the package's operators)
     assert [s["name"] for s in r.starts] == ["continuation", "direct"]
     assert r.objective == pytest.approx(min(s["objective"] for s in r.starts), rel=1e-12)
-    assert r.objective == pytest.approx(objective(r.problem, r.U, r.beta), rel=1e-12)
+    J = by_hand.objective(r.scenario, r.mesh.nodes, r.mesh.cells, r.U_plus, r.beta, r.U_before, r.beta_before, r.q)
+    assert r.objective == pytest.approx(J, rel=1e-9)
     # the rigid rebound would cost about 2 m V²: breaking is cheaper
     m, V = 3e-5 * 4000 * 200, 12500.0
     assert r.objective < 2 * m * V**2
