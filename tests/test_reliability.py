@@ -4,6 +4,13 @@ solver breaks down, when it is killed, and on extreme but valid input.
 Exit codes (percussion.cli): 0 converged, 2 bad input (test_bad_input.py), 3 solved but
 not converged (results written, ``"converged": false``), 4 solver failure (nothing
 written but the checkpoint of the last good iteration).
+
+test_named_small_scenarios_converge and test_extreme_but_valid_input_solves_or_fails_clearly
+name the cases that must converge; checked against mutations in ``src/`` (a scratch
+copy, seen to fail, undone): ``kkt_residual`` without the internal force (every named
+case, every extreme case but "light and slow"); a warm-started velocity step solved to
+1e-3 only; contact reactions × 2; contact normals zeroed. The old form of the extreme
+test, which accepted any not-converged end with a reason, let these through.
 """
 
 from __future__ import annotations
@@ -376,6 +383,17 @@ CONIC_FAILURE = re.compile(
 )
 
 
+def small_block(log_rho, log_v, q, lam, w):
+    """The 6 x 2 block on a floor with density 10^log_rho, falling at 10^log_v."""
+    return make(
+        BLOCK,
+        mesh={"nx": 6, "ny": 2},
+        material={"rho": 10.0**log_rho, "q": q, "lambda": lam, "w": w},
+        before={"velocity": [0.0, -(10.0**log_v)]},
+        solver={"q_path": sorted({2.0, q}, reverse=True), "max_iterations": 30},
+    )
+
+
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(
     log_rho=st.floats(-6.0, 0.0),
@@ -396,19 +414,38 @@ def test_random_small_scenarios_lose_energy_and_meet_the_constraints(log_rho, lo
     """
     rho, v = 10.0**log_rho, 10.0**log_v
     assume(rho * v**2 >= 1e-3 * (2 * lam / 0.5) * (v / BLOCK_H) ** 0.5)
-    s = make(
-        BLOCK,
-        mesh={"nx": 6, "ny": 2},
-        material={"rho": rho, "q": q, "lambda": lam, "w": w},
-        before={"velocity": [0.0, -v]},
-        solver={"q_path": sorted({2.0, q}, reverse=True), "max_iterations": 30},
-    )
     try:
-        result = solve(s)
+        result = solve(small_block(log_rho, log_v, q, lam, w))
     except SolverFailure as exc:
         assert CONIC_FAILURE.fullmatch(str(exc)), str(exc)
         return
     check_invariants(result)
+
+
+# (log10 rho, log10 v, q, lambda, w) of the family above that must converge: its corners
+# (light and heavy, slow and fast) and each q, lambda and w. Of a grid of 252 such draws
+# (rho 1e-6, 1e-3, 1; v 1, 316, 1e5; every q, lambda, w above; the same skip rule) all but
+# four: rho = 1e-3, v = 1e5, q = 1.5, lambda in {0, 10}, w in {0, 10} (not converged
+# within 30 outer iterations).
+MUST_CONVERGE = {
+    "light, slow, q = 1.01, no concave term": (-6.0, 0.0, 1.01, 0.0, 10.0),
+    "light, fast, q = 1, w = 0": (-6.0, 5.0, 1.0, 100.0, 0.0),
+    "light, fast, q = 1.5": (-6.0, 5.0, 1.5, 10.0, 1e4),
+    "mid, q = 1.5, lambda = 10": (-3.0, 2.5, 1.5, 10.0, 1e4),
+    "mid, fast, q = 1.01": (-3.0, 5.0, 1.01, 100.0, 10.0),
+    "heavy, slow, q = 2": (0.0, 0.0, 2.0, 100.0, 10.0),
+    "heavy, slow, q = 1": (0.0, 0.0, 1.0, 10.0, 0.0),
+    "heavy, fast, q = 1.5, w = 0": (0.0, 5.0, 1.5, 0.0, 0.0),
+}
+
+
+@pytest.mark.parametrize("log_rho, log_v, q, lam, w", list(MUST_CONVERGE.values()), ids=list(MUST_CONVERGE))
+def test_named_small_scenarios_converge(log_rho, log_v, q, lam, w):
+    """The random family at named points: a SolverFailure or a run that stops short is a
+    regression here, not an accepted outcome."""
+    result = solve(small_block(log_rho, log_v, q, lam, w))
+    check_invariants(result)
+    assert result.converged, result.kkt
 
 
 # --------------------------------------------------------- extreme but valid inputs
@@ -426,20 +463,26 @@ EXTREME = {
     "light and slow": {"material": {"rho": 3e-8}, "before": {"velocity": [0.0, -1.0]}},
     "heavy and fast": {"material": {"rho": 3e-2}, "before": {"velocity": [0.0, -1e6]}},
 }
+# every case converges today but "light and slow" (KKT residual 8e-4 after 40 outer
+# iterations: exit 3, the results written)
+MAY_STOP_SHORT = {"light and slow"}
 
 
-@pytest.mark.parametrize("changes", list(EXTREME.values()), ids=list(EXTREME))
-def test_extreme_but_valid_input_solves_or_fails_clearly(changes):
-    """Solved with the invariants and a finite summary (exit 0, or 3 when not converged),
-    or a SolverFailure naming the step, q and the conic status (exit 4)."""
-    scenario = make(SMALL_BAR, **{**BAR, **changes})
+@pytest.mark.parametrize("name", list(EXTREME))
+def test_extreme_but_valid_input_solves_or_fails_clearly(name):
+    """Solved with the invariants and a finite summary (exit 0). Only the cases of
+    MAY_STOP_SHORT may end not converged (exit 3, the KKT residual or the change of J
+    says why) or with a SolverFailure naming the step, q and the conic status (exit 4)."""
+    scenario = make(SMALL_BAR, **{**BAR, **EXTREME[name]})
     try:
         result = solve(scenario)
     except SolverFailure as exc:
+        assert name in MAY_STOP_SHORT, str(exc)
         assert CONIC_FAILURE.fullmatch(str(exc)) or "NaN or inf" in str(exc), str(exc)
         return
     check_invariants(result)
     json.dumps(summary(result), allow_nan=False)  # what summary.json would hold: finite
+    assert result.converged or name in MAY_STOP_SHORT, result.kkt
     if not result.converged:  # exit 3: the KKT residual or the change of J says why
         change = result.history[-1]["relative_change"]
         s = scenario.solver
