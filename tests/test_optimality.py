@@ -280,7 +280,7 @@ def test_starts_in_this_process_and_in_worker_processes_give_identical_results(f
     """Two starts one after the other here, and in two worker processes: the same bits.
     The settings are away from their defaults (both change the answer), so that settings
     lost on the way to a worker show."""
-    settings = dataclasses.replace(FRACTURE.solver, floor_factor=0.2, tolerance=1e-8)
+    settings = dataclasses.replace(FRACTURE.solver, floor_factor=0.2, tolerance=1e-8, starts=("continuation", "direct"))
     here = solve_problem(fracture_problem, settings, workers=1)
     there = solve_problem(fracture_problem, settings, workers=2)
     assert [o.name for o in here[1]] == [o.name for o in there[1]] == ["continuation", "direct"]

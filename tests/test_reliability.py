@@ -180,7 +180,7 @@ def test_nan_exits_4_writes_nothing_and_keeps_the_last_good_checkpoint(tmp_path,
 
 
 def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkeypatch):
-    """Two starts in parallel, one hits a NaN: the other one's answer is written, the
+    """The starts in parallel, one (the only one with a q = 2 stage) hits a NaN: the other one's answer is written, the
     failure is reported on stderr and in summary.json, and no output holds a NaN."""
     out = tmp_path / "out"
     NaNOnCall(monkeypatch, bad=3, q=2.0)
@@ -190,7 +190,7 @@ def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkey
     s = read_summary(out)
     failed = [st for st in s["starts"] if "failed" in st]
     assert len(failed) == 1 and "NaN or inf in the velocity U+" in failed[0]["failed"]
-    assert failed[0]["name"] == "continuation" and s["start"] == "direct"
+    assert failed[0]["name"] == "continuation" and s["start"] in ("direct", "convex", "homotopy")
     mesh = meshio.read(out / "result.vtu")
     assert all(np.all(np.isfinite(v)) for v in mesh.point_data.values())
 

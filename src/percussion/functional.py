@@ -68,7 +68,9 @@ def damage_gradient(problem: DiscreteProblem, beta: np.ndarray) -> float:
 
 def cohesion(problem: DiscreteProblem, beta: np.ndarray) -> float:
     """``∫ 2w (1 − β)`` (eq. 14)."""
-    return 2.0 * problem.material.w * float(problem.weights @ (1.0 - problem.interpolation @ beta))
+    # 1 − β interpolated (not 1 minus the interpolated β): exactly 0 where β = 1, whatever
+    # the rounding of the interpolation rows' sums
+    return 2.0 * problem.material.w * float(problem.weights @ (problem.interpolation @ (1.0 - beta)))
 
 
 def contact(problem: DiscreteProblem, U: np.ndarray) -> float:

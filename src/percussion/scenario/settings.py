@@ -156,7 +156,8 @@ class SolverSettings:
     interior-point step beyond which the step is redone by Clarabel (rounding-level rises
     at the end of a run are 1e-7–4e-6); ``kkt_rigid``: strain-rate norm (in ``V/h̄``)
     below which the KKT check treats a Gauss point as rigid; ``starts``: the starting
-    paths (:data:`STARTS`), the lowest ``J`` wins; ``velocity_solver``: one of
+    paths (:data:`STARTS`, all four by default: each reaches the lowest ``J`` on some case
+    of ``benchmarks/starts.py``), the lowest ``J`` wins; ``velocity_solver``: one of
     :data:`VELOCITY_SOLVERS`; ``interior_point``, ``clarabel``, ``damage``: the inner
     layers' settings."""
 
@@ -173,7 +174,7 @@ class SolverSettings:
     hold_max_iterations: int = 5
     jump: float = 1e-3
     kkt_rigid: float = 1e-6
-    starts: tuple[str, ...] = ("continuation", "direct")
+    starts: tuple[str, ...] = STARTS
     velocity_solver: str = "interior-point"
     interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)
     clarabel: ClarabelSettings = field(default_factory=ClarabelSettings)

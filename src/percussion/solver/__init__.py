@@ -5,9 +5,16 @@ one run of :func:`run_continuation`:
 
 * ``"continuation"`` — the paper's path: ``q`` from ``q_path[0]`` (2) down to the
   material's ``q``, each stage warm-started from the previous one;
-* ``"direct"`` — straight at the material's ``q`` from ``U = U-``, ``β = β-``.
+* ``"direct"`` — straight at the material's ``q`` from ``U = U-``, ``β = β-``;
+* ``"convex"`` — the problem without the concave term (``λ = 0``) at ``q = 1`` first,
+  then the full problem at the material's ``q`` from its solution, the tangent floor
+  started again;
+* ``"homotopy"`` — as ``"direct"``, the floor held at each level until ``J`` settles.
 
-The start with the lowest ``J`` is the answer; every start's ``J`` is reported. Several
+The start with the lowest ``J`` is the answer; every start's ``J`` is reported, and the
+output stage lists the distinct stationary points they reached. On the case set of
+``benchmarks/starts.py`` each of the four gives the lowest ``J`` somewhere, which is why
+all four run by default. Several
 starts run in parallel worker processes (the solver is numpy-bound Python: threads would
 share one interpreter lock); the parent process writes the checkpoint and the progress.
 """
@@ -94,6 +101,8 @@ def solve_problem(
     names = list(dict.fromkeys(settings.starts if starts is None else starts))
     if len(q_path) == 1 and "continuation" in names and "direct" in names:
         names.remove("direct")  # the same path twice
+    if problem.material.lam == 0 and "homotopy" in names and ({"direct", "continuation"} & set(names)):
+        names.remove("homotopy")  # without the concave term the floor does nothing: 'direct' again
     blank = initial_state(problem, settings)
     for s in names:
         _start_state(s, blank, q_path)

@@ -8,8 +8,10 @@ solution, repeat
 2. **damage step** — the exact minimizer in ``β`` (:mod:`.damage`);
 
 until ``J`` stops decreasing (relative change ≤ ``tolerance``) and the KKT residual is
-small. Both steps decrease ``J`` once the floor is below every strain-rate norm in play
-(the tangent majorizes the concave term), so ``J`` is monotone in practice; the floor
+small. Both steps decrease ``J`` up to the floor's slack: the tangent majorizes the
+concave term and touches it wherever ``||e|| ≥ floor``, but at rigid points
+(``||e|| < floor``) it lies above it by up to ``(2λ/r)(1 − r) floor^r`` per unit area,
+which a step can give back (rises of 1e-7 to 4e-6 relative are seen at the end of a run); the floor
 starts at ``floor_start`` (``1e-2 V/h̄``) and is multiplied by ``floor_factor`` (0.1)
 each outer iteration down to ``floor_min`` (``1e-10 V/h̄``), which makes the undamaged
 zones come out rigid. Every tolerance and limit is in :class:`SolverSettings`. After
