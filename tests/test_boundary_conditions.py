@@ -1,5 +1,7 @@
 """Percussions, clamps, rotating and pre-damaged bodies against independent answers."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -9,6 +11,7 @@ from percussion import solve
 from percussion.discrete import discretize
 from percussion.mesh import build_mesh
 from percussion.post.energy import energy_balance
+from percussion.scenario import Percussion, ScenarioError
 
 RIGID = {"mu": 1e4, "lambda": 0.0, "q": 1.0, "w": 1e12}  # the rigid limit of SPEC §1
 
@@ -125,7 +128,12 @@ def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result
     assert points["beta_plus"].min() < 0.5  # the first collision broke the bar
 
     second = load(tmp_path / "first.toml", ['before.from="one/result.vtu"', "before.from_velocity=true"])
-    r = solve(second)
+    # the first collision's U+ rebounds on every support: no contact node approaches, so
+    # alone it is no collision (refused); a blow on the top face makes it one
+    with pytest.raises(ScenarioError, match="no collision: no contact node approaches"):
+        solve(second)
+    blow = Percussion(segment=((0.0, 200.0), (4000.0, 200.0)), impulse=(0.0, -1.0))
+    r = solve(dataclasses.replace(second, percussions=(blow,)))
     check_invariants(r)
     np.testing.assert_array_equal(r.beta_before, np.clip(points["beta_plus"], 0, 1))
     np.testing.assert_array_equal(r.U_before, points["U_plus"])

@@ -12,6 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import operators as op
+from .plausibility import check_collision, speed_warning
 from .mesh import QuadMesh, build_mesh, contact_nodes, nodes_on_segment, validate_against_mesh, velocity_before
 from .scenario import Material, Scenario, ScenarioError
 
@@ -71,6 +72,17 @@ class DiscreteProblem:
         return 1.0
 
 
+def _velocity_shown(scenario: Scenario, given: bool) -> str:
+    """How the velocity before was given, for messages."""
+    b = scenario.before
+    if given:
+        if b.from_result is not None and b.from_velocity:
+            return f"the velocity before (U+ of before.from = {b.from_result!r})"
+        return "the velocity before"
+    shown = f"before.velocity = [{b.velocity[0]:g}, {b.velocity[1]:g}]"
+    return shown + (f" with angular_velocity = {b.angular_velocity:g}" if b.angular_velocity else "")
+
+
 def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=None, U_before=None) -> DiscreteProblem:
     """Assemble every operator of ``scenario`` on ``mesh`` (built from the scenario if not
     given). ``beta_before`` (nodal, ``(n,)``) and ``U_before`` (nodal, ``(n, 2)``) replace
@@ -96,7 +108,7 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         return facets[inside[facets[:, 0]] & inside[facets[:, 1]]]
 
     contact_mass = sp.csr_matrix((2 * n, 2 * n))
-    c_nodes, c_normals = [], []
+    c_nodes, c_normals, c_owner = [], [], []
     for i, obstacle in enumerate(scenario.obstacles):
         touching = contact_nodes(mesh, obstacle)
         if len(facets_within(touching)) == 0:
@@ -105,12 +117,14 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
                 f"on no contact surface (refine the mesh or widen the obstacle)"
             )
         c_nodes.append(touching)
+        c_owner.append(np.full(touching.size, i))
         c_normals.append(np.broadcast_to(-np.asarray(obstacle.normal, float), (touching.size, 2)))
         contact_mass = contact_mass + obstacle.lambda_s * op._interleave(
             op.facet_mass(nodes, facets_within(touching), n)
         )
     c_nodes = np.concatenate(c_nodes) if c_nodes else np.zeros(0, dtype=np.int64)
     c_normals = np.concatenate(c_normals) if c_normals else np.zeros((0, 2))
+    c_owner = np.concatenate(c_owner) if c_owner else np.zeros(0, dtype=np.int64)
     rows = np.repeat(np.arange(c_nodes.size), 2)
     cols = (2 * c_nodes[:, None] + np.arange(2)[None, :]).ravel()
     contact_operator = sp.csr_matrix((c_normals.ravel(), (rows, cols)), shape=(c_nodes.size, 2 * n))
@@ -131,11 +145,17 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     if beta_before.shape != (n,) or not np.all((beta_before >= 0) & (beta_before <= 1)):
         raise ScenarioError("the damage before the collision must be a nodal field with values in [0, 1]")
 
+    U_before_given = U_before is not None
     if U_before is None:
         U_before = velocity_before(scenario, mesh)
     U_before = np.asarray(U_before, dtype=float)
     if U_before.shape != (n, 2) or not np.all(np.isfinite(U_before)):
         raise ScenarioError(f"the velocity before the collision must be a finite nodal field of shape ({n}, 2)")
+    warnings += check_collision(scenario, c_nodes, c_normals, c_owner, U_before)
+    speed = float(np.linalg.norm(U_before, axis=1).max(initial=0.0))
+    slow = speed_warning(scenario.material, mesh.h, speed, _velocity_shown(scenario, given=U_before_given))
+    if slow is not None:
+        warnings.append(slow)
     U_before = U_before.ravel()
     return DiscreteProblem(
         mesh=mesh,
