@@ -85,7 +85,10 @@ def test_damage_threshold_for_a_uniform_strain_rate():
 
 @pytest.fixture(scope="module")
 def bar_result():
-    return solve(make(SMALL_BAR))
+    # the homotopy start ends creeping (J falls by about 5e-6 per outer iteration) and
+    # stops after 38 to 42 iterations depending on the interior point's last digits
+    # (numpy or numba kernels): the 40 of SMALL_BAR is too close
+    return solve(make(SMALL_BAR, solver={"max_iterations": 60}))
 
 
 @pytest.fixture(scope="module")

@@ -35,14 +35,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+import warnings
+
 import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from ..scenario.settings import InteriorPointSettings
+from ..scenario.settings import KERNELS, InteriorPointSettings
 from .cones import NTScaling, dot, jordan, jordan_solve, max_step_nonneg, max_step_soc, strictly_inside
 
-__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
+__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus", "NumpyKernels", "kernel_set"]
 
 
 class IPMStatus(StrEnum):
@@ -117,7 +119,13 @@ def _rel(r: np.ndarray, *terms) -> float:
 
 class _ReducedSystem:
     """``P + Σ_c K_c + Σ_j K_j`` (cell and contact-node blocks) assembled into a fixed
-    upper-triangular CSC pattern and factored with the symbolic analysis reused."""
+    upper-triangular CSC pattern and factored with the symbolic analysis reused.
+
+    ``pos_pair[c, k]`` is the position in the values array of the ``k``-th pair ``i ≤ j``
+    (row-major) of cell ``c``'s local dofs, ``pos_node[j, a, b]`` that of entry ``(a, b)``
+    of contact node ``j``'s block (``−1`` for the lower triangle); ``−1`` also for the
+    clamped rows and columns. ``held_data`` holds ``P`` with those rows and columns
+    replaced by the identity, so that adding the blocks at ``pos_*`` gives the matrix."""
 
     def __init__(self, qp: ConeQP) -> None:
         n = qp.P.shape[0]
@@ -154,15 +162,29 @@ class _ReducedSystem:
         held = np.nonzero(clamped)[0]
         self.clamped_diag = position(held, held)
         self.nnz = keys.size
+        self.held_data = self.P_data.copy()
+        self.held_data[self.clamped_entries] = 0.0
+        self.held_data[self.clamped_diag] = 1.0
+        i, j = np.triu_indices(8)
+        r_pair, c_pair = np.minimum(dofs[:, i], dofs[:, j]), np.maximum(dofs[:, i], dofs[:, j])
+        self.pos_pair = np.where(clamped[r_pair] | clamped[c_pair], -1, position(r_pair, c_pair)).astype(np.int64)
+        kept_nd = upper_nd & ~(clamped[rows_nd] | clamped[cols_nd])
+        self.pos_node = np.full(rows_nd.shape, -1, dtype=np.int64)
+        self.pos_node[kept_nd] = position(rows_nd[kept_nd], cols_nd[kept_nd])
         self.factor: qdldl.Solver | None = None
 
-    def factorize(self, K_cell: np.ndarray, K_node: np.ndarray) -> None:
+    def values(self, K_cell: np.ndarray, K_node: np.ndarray) -> np.ndarray:
+        """The values array of ``P + Σ blocks`` (clamped rows and columns: identity) from
+        the ``(m, 8, 8)`` cell blocks and the ``(nc, 2, 2)`` node blocks."""
         data = self.P_data.copy()
         data += np.bincount(self.pos_el, weights=K_cell[self.upper_el], minlength=self.nnz)
         if K_node.size:
             data += np.bincount(self.pos_nd, weights=K_node[self.upper_nd], minlength=self.nnz)
         data[self.clamped_entries] = 0.0
         data[self.clamped_diag] = 1.0
+        return data
+
+    def factorize(self, data: np.ndarray) -> None:
         A = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
         if self.factor is None:
             self.factor = qdldl.Solver(A, upper=True)
@@ -173,14 +195,163 @@ class _ReducedSystem:
         return self.factor.solve(rhs)
 
 
+# ---------------------------------------------------------------- the per-point work
+
+
+class NumpyKernels:
+    """The point-wise and cell-wise work of one iteration, vectorized with numpy over
+    ``(4, ng)`` arrays (the reference implementation; :class:`.kernels.NumbaKernels` fuses
+    each method into one compiled loop with the same interface and results).
+
+    ``sc``, the scaling returned by :meth:`scaling` and passed back to the other methods,
+    is opaque to the caller."""
+
+    name = "numpy"
+
+    def __init__(self, solver: "ConeQPSolver") -> None:
+        qp, m = solver.qp, solver.n_cell
+        El = solver.E_local
+        self.system = solver.system
+        self.E_local = El
+        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, 4, 64)
+        self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
+        self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
+
+    @staticmethod
+    def point_terms(s, z, a, b, q, rigid):
+        """``(r_t, φ'', ž0, Σ φ(t), max |φ' − ž0| (t > rigid), max |ž0|, sᵀz, sᵀž)`` at
+        ``t = s0``, with ``ž0 = max(φ'(t), ||z1||)`` (see :func:`.kernels.point_terms`)."""
+        t = s[0]
+        if q > 1.0:
+            dphi = a + b * q * t ** (q - 1.0)
+            d2 = b * q * (q - 1.0) * t ** (q - 2.0)
+        else:
+            dphi, d2 = a + b, 0.0
+        z_chk = z.copy()
+        z_chk[0] = np.maximum(dphi, np.sqrt(dot(z[1:], z[1:])))
+        r_t_chk = np.where(t > rigid, dphi - z_chk[0], 0.0)
+        return (
+            dphi - z[0],
+            d2,
+            z_chk[0],
+            float((a * t + b * t**q).sum()),
+            float(np.abs(r_t_chk).max(initial=0.0)),
+            float(np.abs(z_chk[0]).max(initial=0.0)),
+            float(np.vdot(s, z)),
+            float(np.vdot(s, z_chk)),
+        )
+
+    @staticmethod
+    def scaling(s, z, d2):
+        """NT scaling, ``λ = W z``, the t-row pivot ``κ = φ'' + η⁻²(2w̄0² − 1)``,
+        ``H_e0 = W⁻²[1:, 0] = −2η⁻² w̄0 w̄1`` and ``c = 2η⁻² − (2η⁻² w̄0)²/κ``
+        (``W⁻² = η⁻²(2 v vᵀ − J)``, ``v = J w̄``, ``S = η⁻² I + c w̄1 w̄1ᵀ``)."""
+        nt = NTScaling(s, z)
+        w, ieta2 = nt.w, 1.0 / nt.eta**2
+        kappa = d2 + ieta2 * (2.0 * w[0] ** 2 - 1.0)
+        H_e0 = -2.0 * ieta2 * w[0] * w[1:]
+        c_rank = 2.0 * ieta2 - (2.0 * ieta2 * w[0]) ** 2 / kappa
+        return nt, nt.apply(z), kappa, H_e0, c_rank, ieta2
+
+    def matrix_values(self, sc, D):
+        """Cell blocks ``Σ_g η⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ + D_c G_cG_cᵀ`` and node
+        blocks ``D_j G_jG_jᵀ``, summed into the system's values array."""
+        nt, _, _, _, c_rank, ieta2 = sc
+        m = self.E_local.shape[0]
+        ie = ieta2.reshape(m, 4)
+        K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, 8, 8)
+        Ew = np.matmul(nt.w[1:].T.reshape(m, 4, 1, 3), self.E_local).reshape(m, 4, 8)
+        K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
+        K_cell += D[:m, None, None] * self.GG_cell
+        return self.system.values(K_cell, D[m:, None, None] * self.GG_node)
+
+    @staticmethod
+    def reduce_rhs(sc, R2, R3):
+        """``u = W⁻¹ R3`` and ``u1 − H_e0 (u0 + R2)/κ``."""
+        nt, _, kappa, H_e0, _, _ = sc
+        u = nt.apply_inverse(R3)
+        return u, u[1:] - H_e0 * ((u[0] + R2) / kappa)
+
+    @staticmethod
+    def recover(sc, R2, u, de):
+        """``Δs = ((R2 + u0 − H_e0ᵀΔe)/κ, Δe)``, ``Δz = u − W⁻² Δs``."""
+        nt, _, kappa, H_e0, _, _ = sc
+        ds = np.empty((4, de.shape[1]))
+        ds[0] = (R2 + u[0] - dot(H_e0, de)) / kappa
+        ds[1:] = de
+        return ds, u - nt.apply_inverse_square(ds)
+
+    @staticmethod
+    def cone_residuals(sc, d2, R2, R3, ds, dz):
+        """``R2 − (φ'' Δs0 − Δz0)`` and ``R3 − (W Δz + W⁻¹ Δs)``."""
+        nt = sc[0]
+        return R2 - (d2 * ds[0] - dz[0]), R3 - (nt.apply(dz) + nt.apply_inverse(ds))
+
+    @staticmethod
+    def complementarity_rhs(sc, ds=None, dz=None, sigma_mu=0.0):
+        """``λ⁻¹ ∘ r`` with ``r = −λ∘λ`` (predictor) or, given the predictor's ``(Δs, Δz)``,
+        ``r = −λ∘λ − (W⁻¹Δs)∘(WΔz) + σμ e`` (Mehrotra's corrector)."""
+        nt, lam = sc[0], sc[1]
+        rc = -jordan(lam, lam)
+        if ds is not None:
+            rc = rc - jordan(nt.apply_inverse(ds), nt.apply(dz))
+            rc[0] += sigma_mu
+        return jordan_solve(lam, rc)
+
+    @staticmethod
+    def max_step(s, ds, z, dz, sl, dsl, y, dy):
+        return min(max_step_soc(s, ds), max_step_soc(z, dz), max_step_nonneg(sl, dsl), max_step_nonneg(y, dy))
+
+    @staticmethod
+    def gap_after(s, ds, z, dz, sl, dsl, y, dy, alpha):
+        return float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
+
+    @staticmethod
+    def inside_after(s, ds, z, dz, alpha):
+        return strictly_inside(s + alpha * ds) and strictly_inside(z + alpha * dz)
+
+    @staticmethod
+    def restore_stationarity(s, z, a, b, q, margin):
+        """In place: ``z0 ← max(φ'(s0), ||z1|| + (z0 − ||z1||)/2)`` where that keeps
+        ``z0 − ||z1|| > margin z0``."""
+        nz1 = np.sqrt(dot(z[1:], z[1:]))
+        z0 = np.maximum(a + b * q * s[0] ** (q - 1.0), nz1 + 0.5 * (z[0] - nz1))
+        safe = z0 - nz1 > margin * z0  # not where rounding would put z on the boundary
+        z[0, safe] = z0[safe]
+
+
+_FALLBACK_WARNED = False
+
+
+def kernel_set(name: str, solver: "ConeQPSolver"):
+    """The kernel set ``name`` (:data:`~percussion.scenario.settings.KERNELS`) bound to
+    ``solver``'s data. ``"numba"`` falls back to numpy, with one warning per process,
+    where numba cannot be imported (not installed, or built for another numpy)."""
+    global _FALLBACK_WARNED
+    if name not in KERNELS:
+        raise ValueError(f"unknown interior-point kernels {name!r}; known: {', '.join(KERNELS)}")
+    if name == "numba":
+        try:
+            from .kernels import NumbaKernels
+        except Exception as exc:  # ImportError, or numba refusing this numpy
+            if not _FALLBACK_WARNED:
+                warnings.warn(f"numba kernels unavailable ({exc}); the interior point uses numpy", RuntimeWarning, stacklevel=3)
+                _FALLBACK_WARNED = True
+        else:
+            return NumbaKernels(solver)
+    return NumpyKernels(solver)
+
+
 # ---------------------------------------------------------------- the method
 
 
 class ConeQPSolver:
     """Mehrotra predictor–corrector for one :class:`ConeQP`; everything that does not
-    depend on the costs ``(a, b)`` (operators in the order used, ``E_gᵀE_g``, the
-    symbolic factorization) is prepared once and reused by every :meth:`solve`.
-    Every tolerance and limit is in ``settings`` (:class:`InteriorPointSettings`)."""
+    depend on the costs ``(a, b)`` (operators in the order used, the cell data of the
+    kernels, the symbolic factorization) is prepared once and reused by every
+    :meth:`solve`. Every tolerance and limit is in ``settings``
+    (:class:`InteriorPointSettings`); ``settings.kernels`` chooses the implementation of
+    the point-wise work (:func:`kernel_set`)."""
 
     def __init__(self, qp: ConeQP, settings: InteriorPointSettings | None = None) -> None:
         self.qp = qp
@@ -193,14 +364,10 @@ class ConeQPSolver:
         self.ET = self.E.T.tocsr()
         self.f = np.ascontiguousarray(qp.f.T)
         self.G, self.GT = qp.G.tocsr(), qp.G.T.tocsr()
-        m = self.n_cell
-        El = qp.E_local.reshape(m, 4, 3, 8)
-        self.E_local = El
-        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, 4, 64)
-        self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
-        self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
+        self.E_local = qp.E_local.reshape(self.n_cell, 4, 3, 8)
         self.free = ~qp.clamped
         self.system = _ReducedSystem(qp)
+        self.kernels = kernel_set(self.settings.kernels, self)
 
     def strain(self, x: np.ndarray) -> np.ndarray:
         """``E x + f`` as a ``(3, ng)`` array."""
@@ -223,21 +390,16 @@ class ConeQPSolver:
         iteration's), starts the duals there, pushed inside their cones, and the primal
         cone and slack variables ``warm_shift`` from the boundary: the barrier then starts
         near the end of the previous solve instead of at its beginning."""
-        qp, ng, m, st = self.qp, self.ng, self.n_cell, self.settings
+        qp, ng, st, kern = self.qp, self.ng, self.settings, self.kernels
         tol = st.tolerance if tol is None else tol
         q = qp.q
-        smooth = q > 1.0
+        a = np.ascontiguousarray(np.broadcast_to(a, (ng,)), dtype=np.float64)
+        b = np.ascontiguousarray(np.broadcast_to(b, (ng,)), dtype=np.float64)
         free = self.free
         E, ET, G, GT = self.E, self.ET, self.G, self.GT
 
         def dphi(t):
-            return a + b * q * t ** (q - 1.0) if smooth else a + b
-
-        def d2phi(t):
-            return b * q * (q - 1.0) * t ** (q - 2.0) if smooth else 0.0
-
-        def phi(t):
-            return a * t + b * t**q
+            return a + b * q * t ** (q - 1.0) if q > 1.0 else a + b
 
         x = np.where(free, x0, 0.0)
         e = self.strain(x)
@@ -266,27 +428,25 @@ class ConeQPSolver:
             return IPMResult(x_b, t_b, np.ascontiguousarray(z_b.T), y_b, factorizations, obj_b, IPMStatus.ALMOST_SOLVED, *parts)
 
         for it in range(1, st.max_iterations + 2):
-            t = s[0]
-            Px, Gx, Gy = qp.P @ x, G @ x, GT @ y
-            r_x = Px + qp.c - ET @ z[1:].ravel() - Gy
+            Px, Gx, Gy, ETz = qp.P @ x, G @ x, GT @ y, ET @ z[1:].ravel()
+            r_x = Px + qp.c - ETz - Gy
             r_x[~free] = 0.0
-            r_t = dphi(t) - z[0]
-            r_l = sl - (Gx + qp.h)
-            objective = float(0.5 * x @ Px + qp.c @ x + phi(t).sum())
-            # Convergence is tested on the dual point with z0 = max(φ'(t), ||z1||): it
+            # Convergence is tested on the dual point ž with ž0 = max(φ'(t), ||z1||): it
             # meets the t-stationarity exactly wherever the cone allows. At a point going
             # rigid (t -> 0) the exact condition is ||z1|| ≤ φ'(0+) = a (q > 1), but along
             # the way φ'(t) − a = q b t^(q−1) ≈ 0.8 q b even at t = 1e-12 for q = 1.01:
             # it cannot be met in floating point. Points with t ≤ settings.rigid count as
             # rigid here (a threshold of the method, far below the KKT check's).
+            r_t, d2, z_chk0, phi_sum, r_t_chk, z_chk_max, sz, sz_chk = kern.point_terms(s, z, a, b, q, st.rigid)
+            r_l = sl - (Gx + qp.h)
+            objective = float(0.5 * x @ Px + qp.c @ x + phi_sum)
             z_chk = z.copy()
-            z_chk[0] = np.maximum(dphi(t), np.sqrt(dot(z[1:], z[1:])))
-            r_t_chk = np.where(t > st.rigid, dphi(t) - z_chk[0], 0.0)
+            z_chk[0] = z_chk0
             # residuals relative to the terms they balance (as a conic solver measures them)
-            dual = max(_rel(r_x, 1.0, qp.c, Px, ET @ z_chk[1:].ravel(), Gy), _rel(r_t_chk, 1.0, z_chk[0]))
+            dual = max(_rel(r_x, 1.0, qp.c, Px, ETz, Gy), r_t_chk / max(1.0, z_chk_max))
             primal = _rel(r_l, 1.0, qp.h, Gx, sl)
-            gap_chk = float(np.vdot(s, z_chk) + sl @ y)
-            gap = float(np.vdot(s, z) + sl @ y)
+            gap_chk = float(sz_chk + sl @ y)
+            gap = float(sz + sl @ y)
             res = max(primal, dual)
             if not (np.isfinite(res) and np.isfinite(gap)):
                 raise IPMFailure(f"non-finite residual at iteration {it}", factorizations)
@@ -305,39 +465,22 @@ class ConeQPSolver:
             if factorizations == st.max_iterations:
                 break
             mu = gap / nu
-            nt = NTScaling(s, z)
-            lam = nt.apply(z)
-            # blocks of W⁻² = η⁻²(2 v vᵀ − J), v = J w̄, and S = η⁻² I + c w̄1 w̄1ᵀ
-            w, ieta2 = nt.w, 1.0 / nt.eta**2
-            kappa = d2phi(t) + ieta2 * (2.0 * w[0] ** 2 - 1.0)
-            H_e0 = -2.0 * ieta2 * w[0] * w[1:]  # (3, ng): W⁻²[1:, 0]
-            c_rank = 2.0 * ieta2 - (2.0 * ieta2 * w[0]) ** 2 / kappa
+            sc = kern.scaling(s, z, d2)
             D = y / sl
-            # cell blocks Σ_g η⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ, plus the cell's div row
-            ie = ieta2.reshape(m, 4)
-            K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, 8, 8)
-            Ew = np.matmul(w[1:].T.reshape(m, 4, 1, 3), self.E_local).reshape(m, 4, 8)
-            K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
-            K_cell += D[:m, None, None] * self.GG_cell
-            self.system.factorize(K_cell, D[m:, None, None] * self.GG_node)
+            self.system.factorize(kern.matrix_values(sc, D))
             factorizations += 1
 
             def newton(R1, R2, R3, R4, R5):
                 """The Newton system, rows: momentum ``PΔx − EᵀΔz1 − GᵀΔy = R1``; t
                 ``φ''Δt − Δz0 = R2``; cones ``WΔz + W⁻¹Δs = R3``; slacks ``Δs_l − GΔx = R4``;
                 complementarity ``yΔs_l + s_lΔy = R5`` — reduced to ``K Δx = rhs``."""
-                u = nt.apply_inverse(R3)
-                w_e = u[1:] - H_e0 * ((u[0] + R2) / kappa)
+                u, w_e = kern.reduce_rhs(sc, R2, R3)
                 rhs = R1 + ET @ w_e.ravel() + GT @ (R5 / sl - D * R4)
                 rhs[~free] = 0.0
                 dx = self.system.solve(rhs)
                 if not np.all(np.isfinite(dx)):
                     raise IPMFailure(f"the reduced Newton system is singular at iteration {it}", factorizations)
-                de = (E @ dx).reshape(3, ng)
-                ds = np.empty_like(s)
-                ds[0] = (R2 + u[0] - dot(H_e0, de)) / kappa
-                ds[1:] = de
-                dz = u - nt.apply_inverse_square(ds)
+                ds, dz = kern.recover(sc, R2, u, (E @ dx).reshape(3, ng))
                 dsl = G @ dx + R4
                 dy = R5 / sl - D * dsl
                 return dx, ds, dz, dsl, dy
@@ -346,43 +489,35 @@ class ConeQPSolver:
                 dx, ds, dz, dsl, dy = d
                 r1 = R[0] - (qp.P @ dx - ET @ dz[1:].ravel() - GT @ dy)
                 r1[~free] = 0.0
-                r2 = R[1] - (d2phi(t) * ds[0] - dz[0])
-                r3 = R[2] - (nt.apply(dz) + nt.apply_inverse(ds))
+                r2, r3 = kern.cone_residuals(sc, d2, R[1], R[2], ds, dz)
                 r4 = R[3] - (dsl - G @ dx)
                 r5 = R[4] - (y * dsl + sl * dy)
                 return r1, r2, r3, r4, r5
 
-            def direction(rc: np.ndarray, rc_l: np.ndarray, refine: int):
-                R = (-r_x, -r_t, jordan_solve(lam, rc), -r_l, rc_l)
+            def direction(R3: np.ndarray, rc_l: np.ndarray, refine: int):
+                R = (-r_x, -r_t, R3, -r_l, rc_l)
                 d = newton(*R)
                 for _ in range(refine):  # iterative refinement on the unreduced system
                     c = newton(*residuals(R, d))
                     d = tuple(a + b for a, b in zip(d, c))
                 return d
 
-            def step_length(ds, dz, dsl, dy):
-                return min(max_step_soc(s, ds), max_step_soc(z, dz), max_step_nonneg(sl, dsl), max_step_nonneg(y, dy))
-
             # predictor (affine scaling), then Mehrotra's corrector
-            lamlam = jordan(lam, lam)
-            dx, ds, dz, dsl, dy = direction(-lamlam, -sl * y, 0)
-            alpha = min(1.0, step_length(ds, dz, dsl, dy))
-            gap_aff = float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
+            dx, ds, dz, dsl, dy = direction(kern.complementarity_rhs(sc), -sl * y, 0)
+            alpha = min(1.0, kern.max_step(s, ds, z, dz, sl, dsl, y, dy))
+            gap_aff = kern.gap_after(s, ds, z, dz, sl, dsl, y, dy, alpha)
             sigma = min(1.0, max(0.0, gap_aff / gap)) ** 3
             if res > st.balance * gap_rel:
                 # the residual lags far behind the complementarity: re-centre rather than
                 # let μ run to zero ahead of feasibility
                 sigma = max(sigma, st.sigma_min)
-            rc = -lamlam - jordan(nt.apply_inverse(ds), nt.apply(dz))
-            rc[0] += sigma * mu
             rc_l = -sl * y - dsl * dy + sigma * mu
-            dx, ds, dz, dsl, dy = direction(rc, rc_l, st.refinement)
-            alpha = min(1.0, st.step_fraction * step_length(ds, dz, dsl, dy))
+            dx, ds, dz, dsl, dy = direction(kern.complementarity_rhs(sc, ds, dz, sigma * mu), rc_l, st.refinement)
+            alpha = min(1.0, st.step_fraction * kern.max_step(s, ds, z, dz, sl, dsl, y, dy))
             # rounding can put a point just outside a cone whose boundary it approaches:
             # shorten the step until every cone variable is strictly inside
             for _ in range(st.backtrack_tries):
-                s_new, z_new = s + alpha * ds, z + alpha * dz
-                if strictly_inside(s_new) and strictly_inside(z_new):
+                if kern.inside_after(s, ds, z, dz, alpha):
                     break
                 alpha *= st.backtrack_factor
             else:
@@ -390,16 +525,13 @@ class ConeQPSolver:
                     return stalled()
                 raise IPMFailure(f"no step keeps the iterate inside the cones at iteration {it}", factorizations)
             x = x + alpha * dx
-            s, z = s_new, z_new
+            s, z = s + alpha * ds, z + alpha * dz
             sl = sl + alpha * dsl
             y = y + alpha * dy
-            if smooth:
+            if q > 1.0:
                 # t-stationarity restored where the dual cone allows it (z0 -> φ'(t),
-                # keeping half of z's distance to the boundary; see the note on z_chk)
-                nz1 = np.sqrt(dot(z[1:], z[1:]))
-                z0 = np.maximum(dphi(s[0]), nz1 + 0.5 * (z[0] - nz1))
-                safe = z0 - nz1 > st.boundary_margin * z0  # not where rounding would put z on the boundary
-                z[0, safe] = z0[safe]
+                # keeping half of z's distance to the boundary; see the note on ž)
+                kern.restore_stationarity(s, z, a, b, q, st.boundary_margin)
         if status is None:
             raise IPMFailure(
                 f"no convergence in {st.max_iterations} iterations (residual {res:.1e}, gap {gap_rel:.1e})", factorizations

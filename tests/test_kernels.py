@@ -1,0 +1,233 @@
+"""The fused Numba kernels of the interior point against its numpy reference.
+
+Each kernel of :class:`percussion.solver.kernels.NumbaKernels` is compared with the same
+method of :class:`percussion.solver.interior_point.NumpyKernels` on random data (cone
+points strictly inside, random directions, random Newton right-hand sides) to 1e-12
+relative; a whole velocity step solved with each kernel set reaches the same objective to
+1e-9 relative; the ``kernels`` setting is read, checked and falls back to numpy with a
+warning where numba cannot be imported; a function whose cache has nowhere to go is
+compiled without one.
+
+Mutations checked (each made in ``kernels.py``, the test seen failing, the code restored):
+``point_terms`` with ``t^(q−2) = p·t`` instead of ``p/t`` →
+``test_point_terms_match_numpy[1.01]`` and ``[2.0]``; ``point_terms`` dropping the
+``t > rigid`` test → ``test_point_terms_match_numpy``, all three; ``nt_scaling`` with
+``γ = √(1 + s̄ᵀz̄)`` (no ½) → ``test_scaling_and_newton_pieces_match_numpy``;
+``_apply_w_inv`` with ``p = +w̄1ᵀv1`` → same test; ``recover`` with ``Δz = u + W⁻²Δs`` →
+same test; ``complementarity_rhs`` without ``+ σμ`` → same test; ``_cone_step`` without
+the ``b < 0`` alternative → ``test_step_lengths_and_cone_checks_match_numpy``;
+``max_step`` skipping the ``y`` bounds → same test; ``inside_after`` checking ``s`` only →
+same test; ``gap_after`` without the slack part → same test; ``restore_stationarity``
+without the margin test → ``test_restore_stationarity_matches_numpy``; ``assemble`` with
+``B_ri`` for ``B_rj`` → ``test_cell_blocks_match_numpy``; ``assemble``
+skipping the node blocks → same test; ``_ReducedSystem.pos_pair`` keeping the clamped
+entries → same test (the SLAB case has clamps); ``kernel_set`` ignoring the setting
+(always numba) → ``test_a_velocity_step_reaches_the_same_objective_with_both_kernel_sets``
+(``kernels.name`` check); ``_jit`` without the ``RuntimeError`` fallback →
+``test_a_kernel_without_a_cache_directory_is_compiled_without_one``.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from conftest import SMALL_BAR, make
+from percussion.discrete import discretize
+from percussion.functional import strain_rate_norm
+from percussion.scenario import InteriorPointSettings, ScenarioError
+from percussion.solver import interior_point
+from percussion.solver.interior_point import ConeQPSolver, NumpyKernels, kernel_set
+from percussion.solver.velocity import VelocityStep
+
+kernels = pytest.importorskip("percussion.solver.kernels")
+NumbaKernels = kernels.NumbaKernels
+
+NG = 400
+RTOL = 1e-12
+
+
+def interior(rng, n, depth=(0.01, 2.0)):
+    """``n`` random points strictly inside the 4-dimensional second-order cone, as (4, n),
+    with scales spread over six decades."""
+    v = rng.normal(size=(3, n)) * 10.0 ** rng.uniform(-3, 3, size=n)
+    t = np.linalg.norm(v, axis=0) * (1.0 + rng.uniform(*depth, size=n))
+    return np.vstack([t, v])
+
+
+def close(got, want, rtol=RTOL):
+    """Equal to ``rtol`` relative to the largest entry of each array (or the number)."""
+    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    assert got.shape == want.shape
+    scale = max(float(np.abs(want).max(initial=0.0)), 1e-300)
+    assert np.abs(got - want).max(initial=0.0) <= rtol * scale, float(np.abs(got - want).max() / scale)
+
+
+@pytest.fixture
+def data():
+    rng = np.random.default_rng(7)
+    s, z = interior(rng, NG), interior(rng, NG)
+    a, b = rng.uniform(0.0, 2.0, NG), rng.uniform(0.1, 2.0, NG)
+    return rng, s, z, a, b
+
+
+@pytest.mark.parametrize("q", [1.01, 2.0, 1.0])
+def test_point_terms_match_numpy(data, q):
+    rng, s, z, a, b = data
+    s[0, :20] = 1e-13  # rigid points, below settings.rigid (and outside the cone: not checked here),
+    z[1:, :20] *= 1e6  # where ||z1|| > φ'(t) by far: their residual must not count
+    ref = NumpyKernels.point_terms(s, z, a, b, q, 1e-11)
+    got = NumbaKernels.point_terms(s, z, a, b, q, 1e-11)
+    for g, r in zip(got, ref):
+        close(g, np.broadcast_to(r, np.shape(g)) if np.ndim(r) == 0 and np.ndim(g) else r)
+
+
+def test_scaling_and_newton_pieces_match_numpy(data):
+    rng, s, z, a, b = data
+    d2 = rng.uniform(0.0, 1e3, NG)
+    ref, got = NumpyKernels.scaling(s, z, d2), NumbaKernels.scaling(s, z, d2)
+    nt, lam, kappa, _, c_rank, _ = ref
+    for g, r in zip(got, (nt.w, nt.eta, lam, kappa, c_rank)):
+        close(g, r)
+    R2, R3, de = rng.normal(size=NG), rng.normal(size=(4, NG)), rng.normal(size=(3, NG))
+    u_ref, we_ref = NumpyKernels.reduce_rhs(ref, R2, R3)
+    u, we = NumbaKernels.reduce_rhs(got, R2, R3)
+    close(u, u_ref), close(we, we_ref)
+    ds_ref, dz_ref = NumpyKernels.recover(ref, R2, u_ref, de)
+    ds, dz = NumbaKernels.recover(got, R2, u, de)
+    close(ds, ds_ref), close(dz, dz_ref)
+    for g, r in zip(NumbaKernels.cone_residuals(got, d2, R2, R3, ds, dz), NumpyKernels.cone_residuals(ref, d2, R2, R3, ds, dz)):
+        close(g, r)
+    close(NumbaKernels.complementarity_rhs(got), NumpyKernels.complementarity_rhs(ref))
+    close(NumbaKernels.complementarity_rhs(got, ds, dz, 0.37), NumpyKernels.complementarity_rhs(ref, ds, dz, 0.37))
+
+
+def test_step_lengths_and_cone_checks_match_numpy(data):
+    rng, s, z, a, b = data
+    ds, dz = rng.normal(size=(4, NG)) * np.abs(s).max(axis=0), rng.normal(size=(4, NG)) * np.abs(z).max(axis=0)
+    ds[:, :5] = 0.0  # no direction at some points
+    dz[:, 5:10] = z[:, 5:10]  # rays that stay inside
+    # into the negative cone (a > 0, b < 0), decisive: short steps
+    ds[:, 10:15] = -100.0 * (s[:, 10:15] + interior(rng, 5) * np.abs(s[:, 10:15]).max(axis=0))
+    dz[:, 15:20] = -300.0 * (z[:, 15:20] + interior(rng, 5) * np.abs(z[:, 15:20]).max(axis=0))
+    sl, y = rng.uniform(0.1, 1.0, 50), rng.uniform(0.1, 1.0, 50)
+    dsl, dy = rng.normal(size=50), rng.normal(size=50)
+    args = (s, ds, z, dz, sl, dsl, y, dy)
+    alpha = NumpyKernels.max_step(*args)
+    assert 0 < alpha < np.inf
+    close(NumbaKernels.max_step(*args), alpha)
+    # each bound decides in turn
+    for k in range(4):
+        cut = list(args)
+        cut[2 * k + 1] = args[2 * k + 1] * 1e6
+        close(NumbaKernels.max_step(*cut), NumpyKernels.max_step(*cut))
+    assert NumbaKernels.max_step(s, s, z, z, sl, sl, y, y) == NumpyKernels.max_step(s, s, z, z, sl, sl, y, y) == np.inf
+    for step in (0.5 * alpha, 0.999 * alpha, 1.0, 2.0 * alpha, 10.0):
+        close(NumbaKernels.gap_after(*args, step), NumpyKernels.gap_after(*args, step))
+    for step in (0.5 * alpha, 0.999 * alpha, 1.01 * alpha, 1e3 * alpha):
+        inside = NumpyKernels.inside_after(s, ds, z, dz, step)
+        assert NumbaKernels.inside_after(s, ds, z, dz, step) == inside
+    # z alone leaves its cone: both checks look at both variables
+    dz_out = np.zeros_like(dz)
+    dz_out[1, 3] = 10 * z[0, 3]
+    assert not NumbaKernels.inside_after(s, np.zeros_like(ds), z, dz_out, 1.0)
+    assert NumbaKernels.inside_after(s, np.zeros_like(ds), z, dz_out, 0.01)
+
+
+def test_restore_stationarity_matches_numpy(data):
+    rng, s, z, a, b = data
+    z[0, :30] = np.linalg.norm(z[1:, :30], axis=0) * (1 + 1e-12)  # at the boundary, φ' small: left alone
+    a[:30], b[:30] = 0.0, 1e-300
+    ref, got = z.copy(), z.copy()
+    NumpyKernels.restore_stationarity(s, ref, a, b, 1.01, 1e-8)
+    NumbaKernels.restore_stationarity(s, got, a, b, 1.01, 1e-8)
+    close(got, ref)
+    assert np.any(got[0] != z[0]) and np.all(got[0, :30] == z[0, :30]) and np.all(ref[0, :30] == z[0, :30])
+
+
+SLAB = make(
+    SMALL_BAR,
+    mesh={"nx": 12, "ny": 3},
+    clamped=[{"segment": [[0.0, 0.0], [0.0, 200.0]]}],
+)
+
+
+@pytest.mark.parametrize("scenario", [make(SMALL_BAR, mesh={"nx": 12, "ny": 3}), SLAB])
+def test_cell_blocks_match_numpy(scenario):
+    """The values of the reduced matrix (cell blocks, node blocks, clamped rows), both ways."""
+    p = discretize(scenario)
+    solver = ConeQPSolver(VelocityStep(p, 1.01).qp, InteriorPointSettings(kernels="numpy"))
+    rng = np.random.default_rng(11)
+    ng, nl = solver.ng, solver.qp.h.size
+    s, z = interior(rng, ng), interior(rng, ng)
+    d2 = rng.uniform(0.0, 10.0, ng)
+    D = rng.uniform(0.0, 1e3, nl)
+    ref = NumpyKernels(solver).matrix_values(NumpyKernels.scaling(s, z, d2), D)
+    got = NumbaKernels(solver).matrix_values(NumbaKernels.scaling(s, z, d2), D)
+    close(got, ref)
+    assert np.count_nonzero(ref) > solver.system.n  # the blocks are there
+
+
+@pytest.mark.parametrize(
+    "scenario, q, floor",
+    [(make(SMALL_BAR), 1.01, 1e-2), (make(SMALL_BAR), 1.01, 1e-10), (make(SMALL_BAR), 2.0, 1e-4), (SLAB, 1.01, 1e-6)],
+)
+def test_a_velocity_step_reaches_the_same_objective_with_both_kernel_sets(scenario, q, floor):
+    """The same velocity step (damage and tangent drawn as in
+    ``test_velocity_step_matches_clarabel``) solved to 1e-9 with each kernel set."""
+    p = discretize(scenario)
+    step = VelocityStep(p, q)
+    rng = np.random.default_rng(3)
+    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
+    tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * p.velocity_scale() / p.mesh.h)
+    a, b = step.point_costs(beta, tangent)
+    out = {}
+    for name in ("numpy", "numba"):
+        solver = ConeQPSolver(step.qp, InteriorPointSettings(kernels=name))
+        assert solver.kernels.name == name
+        out[name] = solver.solve(a, b, p.U_before / step.V)
+    ref, got = out["numpy"], out["numba"]
+    assert got.status is ref.status
+    assert got.objective == pytest.approx(ref.objective, rel=1e-9)
+    assert max(got.primal_residual, got.dual_residual, got.gap) <= 1e-6
+    np.testing.assert_allclose(got.x, ref.x, atol=1e-5)
+
+
+def test_the_kernels_setting_is_read_and_checked():
+    s = make(SMALL_BAR, solver={"interior_point": {"kernels": "numpy"}})
+    assert s.solver.interior_point.kernels == "numpy"
+    assert InteriorPointSettings().kernels == "numba"
+    with pytest.raises(ScenarioError, match=r'solver\.interior_point\.kernels = "cuda" is not a known kernel set.*numpy'):
+        make(SMALL_BAR, solver={"interior_point": {"kernels": "cuda"}})
+    with pytest.raises(ValueError, match="unknown interior-point kernels 'cuda'"):
+        kernel_set("cuda", None)
+
+
+def test_without_numba_the_numpy_kernels_run_with_a_warning(monkeypatch):
+    p = discretize(make(SMALL_BAR, mesh={"nx": 8, "ny": 2}))
+    qp = VelocityStep(p, 1.01).qp
+    monkeypatch.setitem(__import__("sys").modules, "percussion.solver.kernels", None)  # import fails
+    monkeypatch.setattr(interior_point, "_FALLBACK_WARNED", False)
+    with pytest.warns(RuntimeWarning, match="numba kernels unavailable"):
+        solver = ConeQPSolver(qp)
+    assert solver.kernels.name == "numpy"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # once per process
+        assert ConeQPSolver(qp).kernels.name == "numpy"
+
+
+def test_a_kernel_without_a_cache_directory_is_compiled_without_one(monkeypatch):
+    """Where numba finds no writable cache directory (a read-only install, no
+    NUMBA_CACHE_DIR, no writable home) it refuses ``cache=True`` at decoration: the kernel
+    is compiled in the process instead."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # renamed in numba 0.61
+    monkeypatch.setattr(impl, "_locator_classes", [])
+
+    def twice(x):
+        return 2.0 * x
+
+    f = kernels._jit(twice)
+    assert f(1.5) == 3.0
+    assert isinstance(f._cache, caching.NullCache)
