@@ -20,6 +20,13 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   ``sqrt(w/rho)`` for ``sqrt(4w/rho)``: test_a_speed_in_m_per_s_is_warned_once and the
   thresholds test; ``discrete``: the speed warning not appended:
   test_a_speed_in_m_per_s_is_warned_once.
+- ``discrete`` contact mass: ``lambda_n`` for the tangential block too, and ``lambda_n``,
+  ``lambda_t`` swapped: test_oblique_impact_on_an_anisotropic_floor (three of four),
+  test_lambda_s_is_the_isotropic_shorthand; ``checks._check_contact_form``: the both-given
+  check removed: test_contact_forms_refused[lambda_s and lambda_n]; the half-given check
+  removed: test_contact_forms_refused[lambda_n without ..., lambda_t without ...];
+  ``overrides._drop_replaced_contact_form`` not dropping ``lambda_s``:
+  test_anisotropic_obstacles_round_trip_and_override.
 """
 
 from __future__ import annotations
@@ -198,3 +205,130 @@ def test_the_speed_rule_at_its_thresholds():
     assert speed_warning(block, 16.7, 99.0, "V") is not None
     assert speed_warning(block, 16.7, 150.0, "V") is None
     assert speed_warning(m, 20.0, 0.0, "V") is None  # at rest (a percussion): no impact speed
+
+
+# ------------------------------------------------------------- 3. anisotropic contact
+
+
+def oblique(lambda_n, lambda_t, rho=1e-3):
+    """The rigid-limit block of test_solver (100 x 50, m = 5000 ρ, A = 100) hitting the
+    floor at U- = [500, −1000] with normal and tangential contact constants."""
+    obstacle = {k: v for k, v in BLOCK["obstacles"][0].items() if k != "lambda_s"}
+    obstacle.update(lambda_n=lambda_n, lambda_t=lambda_t)
+    return make(BLOCK, material={"rho": rho, "mu": 1e4, "lambda": 0.0, "q": 1.0, "w": 1e12},
+                obstacles=[obstacle], before={"velocity": [500.0, -1000.0]})
+
+
+def rigid_oblique(lambda_n, lambda_t, rho=1e-3):
+    """``(u, v, ω)``, by hand: the rigid motion ``(u, v) + ω e_z × (x − x_c)`` minimizing
+    ``m/2 ((u − a)² + (v + V)²) + I/2 ω² + ∫_bottom λn/2 (U_y − V)² + λt/2 (U_x + a)²`` with
+    ``U_y ≥ 0`` on the floor (``a = 500``, ``V = 1000`` mm/s; the block is 100 × 50, centroid
+    (50, 25): on the bottom ``U_x = u + 25 ω``, ``U_y = v + ω ξ``, ``ξ ∈ [−50, 50]``;
+    ``m = 5000 ρ``, ``I = m (100² + 50²)/12``, ``A = 100``). With ``λt = 0`` nothing turns
+    the block and this is the rigid-limit formula per component: ``u = a`` (it slides on),
+    ``v = V max(0, (λn A − m)/(λn A + m))``; with ``λt > 0`` the tangential term's torque
+    spins it too. Solved exactly by enumerating the active sets of ``v ± 50 ω ≥ 0``."""
+    m, A, a, V = rho * 5000.0, 100.0, 500.0, 1000.0
+    inertia = m * (100.0**2 + 50.0**2) / 12.0
+    # J = ½ xᵀ H x − bᵀ x + const, x = (u, v, ω)
+    H = np.array([
+        [m + lambda_t * A, 0.0, 25.0 * lambda_t * A],
+        [0.0, m + lambda_n * A, 0.0],
+        [25.0 * lambda_t * A, 0.0, inertia + lambda_n * A**3 / 12.0 + 625.0 * lambda_t * A],
+    ])
+    b = np.array([m * a - lambda_t * A * a, -m * V + lambda_n * A * V, -25.0 * lambda_t * A * a])
+    G = np.array([[0.0, 1.0, -50.0], [0.0, 1.0, 50.0]])  # G x ≥ 0
+    for active in ([], [0], [1], [0, 1]):
+        k = len(active)
+        K = np.block([[H, -G[active].T], [G[active], np.zeros((k, k))]])
+        sol = np.linalg.solve(K, np.concatenate([b, np.zeros(k)]))
+        x, mult = sol[:3], sol[3:]
+        if np.all(G @ x >= -1e-9 * V) and np.all(mult >= -1e-12):
+            return x
+    raise AssertionError("no active set")
+
+
+@pytest.mark.parametrize(
+    "lambda_n, lambda_t",
+    [
+        pytest.param(1.0, 0.0, id="lambda_t = 0: it slides on"),
+        pytest.param(1.0, 1.0, id="lambda_n = lambda_t: the tangential part reverses too"),
+        pytest.param(1.0, 0.02, id="lambda_t A < m: slowed, not reversed"),
+        pytest.param(0.02, 1.0, id="lambda_n A < m: stops on the floor, reverses along it"),
+    ],
+)
+def test_oblique_impact_on_an_anisotropic_floor(lambda_n, lambda_t):
+    from percussion import solve
+
+    r = solve(oblique(lambda_n, lambda_t))
+    assert r.converged
+    u, v, omega = rigid_oblique(lambda_n, lambda_t)
+    d = r.mesh.nodes - [50.0, 25.0]
+    expected = np.column_stack([u - omega * d[:, 1], v + omega * d[:, 0]])
+    np.testing.assert_allclose(r.U_plus, expected, rtol=0, atol=1e-6 * 1000.0)
+    if lambda_t == 0.0:  # the rigid-limit formula, per component
+        np.testing.assert_allclose(r.U_plus, np.broadcast_to([500.0, 1000.0 * max(0.0, (lambda_n * 100 - 5) / (
+            lambda_n * 100 + 5))], r.U_plus.shape), atol=1e-6 * 1000.0)
+    else:  # the tangential velocity at the contact reverses (or slows)
+        assert u + 25.0 * omega < 500.0 * (1 - 1e-3)
+    # J of the rigid motion by hand: each square integrated over the body and the bottom
+    m, A, a, V, inertia = 5.0, 100.0, 500.0, 1000.0, 5.0 * (100.0**2 + 50.0**2) / 12.0
+    J = (m / 2 * ((u - a) ** 2 + (v + V) ** 2) + inertia / 2 * omega**2
+         + lambda_n / 2 * (A * (v - V) ** 2 + omega**2 * A**3 / 12) + lambda_t / 2 * A * (u + 25 * omega + a) ** 2)
+    assert r.objective == pytest.approx(J, rel=1e-8, abs=2 * 1e12 * 5000.0 * np.finfo(float).eps)
+
+
+def test_lambda_s_is_the_isotropic_shorthand():
+    """lambda_s = 0.7 and lambda_n = lambda_t = 0.7 assemble the same contact mass, and
+    on an inclined obstacle (normal [0.6, 0.8]) the anisotropic blocks are
+    λn n nᵀ + λt (I − n nᵀ) times the facet mass."""
+    iso = discretize(make(BLOCK, obstacles=[dict(BLOCK["obstacles"][0], lambda_s=0.7)]))
+    split = discretize(oblique(0.7, 0.7))
+    assert (iso.contact_mass != split.contact_mass).nnz == 0
+    n = np.array([0.0, 1.0])
+    for ln, lt in [(2.0, 0.0), (0.0, 3.0), (2.0, 3.0)]:
+        p = discretize(oblique(ln, lt))
+        M = p.contact_mass.toarray()
+        scalar = discretize(oblique(1.0, 1.0)).contact_mass.toarray()[0::2, 0::2]
+        block = ln * np.outer(n, n) + lt * (np.eye(2) - np.outer(n, n))
+        np.testing.assert_allclose(M, np.kron(scalar, block), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "replace, fragments",
+    [
+        pytest.param(("lambda_s = 100.0", "lambda_s = 100.0\nlambda_n = 5.0"),
+                     ["obstacles[0].lambda_s = 100.0 and obstacles[0].lambda_n = 5.0 are both given",
+                      "give either lambda_s (isotropic contact) or lambda_n and lambda_t", "not both"],
+                     id="lambda_s and lambda_n"),
+        pytest.param(("lambda_s = 100.0", "lambda_n = 5.0"),
+                     ["obstacles[0].lambda_t is missing: obstacles[0].lambda_n = 5.0 needs lambda_t as well"],
+                     id="lambda_n without lambda_t"),
+        pytest.param(("lambda_s = 100.0", "lambda_t = 5.0"),
+                     ["obstacles[0].lambda_n is missing: obstacles[0].lambda_t = 5.0 needs lambda_n as well"],
+                     id="lambda_t without lambda_n"),
+        pytest.param(("lambda_s = 100.0\n", ""),
+                     ["obstacles[0].lambda_s is missing: each [[obstacles]] needs a contact constant"],
+                     id="no contact constant"),
+        pytest.param(("lambda_s = 100.0", "lambda_n = 5.0\nlambda_t = -1.0"),
+                     ["obstacles[0].lambda_t = -1.0 is out of range: lambda_t must be >= 0"], id="lambda_t < 0"),
+    ],
+)
+def test_contact_forms_refused(tmp_path, capsys, replace, fragments):
+    refused(tmp_path, capsys, BASE.replace(*replace, 1), *fragments)
+
+
+def test_anisotropic_obstacles_round_trip_and_override(tmp_path):
+    """to_toml writes the form given and load reads it back equal; --set lambda_n and
+    lambda_t replace a file's lambda_s (and --set lambda_s a file's lambda_n, lambda_t)."""
+    from percussion.scenario import to_dict, to_toml
+
+    s = load("falling-bar", ["obstacles.lambda_n=100", "obstacles.lambda_t=0"])
+    assert [(o.lambda_s, o.lambda_n, o.lambda_t) for o in s.obstacles] == [(None, 100.0, 0.0)] * 3
+    assert "lambda_s" not in to_dict(s)["obstacles"][0]
+    (tmp_path / "s.toml").write_text(to_toml(s))
+    back = load(tmp_path / "s.toml")
+    assert back.obstacles == s.obstacles
+    again = load(tmp_path / "s.toml", ["obstacles[1].lambda_s=20"])
+    assert (again.obstacles[1].lambda_s, again.obstacles[1].lambda_n, again.obstacles[1].lambda_t) == (20.0, None, None)
+    assert again.obstacles[0].lambda_n == 100.0

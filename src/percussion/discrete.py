@@ -32,7 +32,7 @@ class DiscreteProblem:
     interpolation: sp.csr_matrix  # (n_points, n): nodal scalar -> Gauss points
     damage_mass: sp.csr_matrix  # (n, n) ∫ β φ
     damage_stiffness: sp.csr_matrix  # (n, n) ∫ grad β · grad φ
-    contact_mass: sp.csr_matrix  # (2n, 2n) Σ_obstacles λs ∫_∂Ω1 U·V
+    contact_mass: sp.csr_matrix  # (2n, 2n) Σ_obstacles ∫_∂Ω1 V·(λn n nᵀ + λt (I − n nᵀ)) U
     contact_nodes: np.ndarray  # (n_c,) one row per (node, obstacle) pair
     contact_normals: np.ndarray  # (n_c, 2) outward normal N of the body (= −obstacle normal)
     contact_operator: sp.csr_matrix  # (n_c, 2n): U -> U·N at the contact nodes
@@ -113,15 +113,19 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         touching = contact_nodes(mesh, obstacle)
         if len(facets_within(touching)) == 0:
             warnings.append(
-                f"obstacles[{i}] touches {touching.size} node(s) but no element edge: its lambda_s term acts "
-                f"on no contact surface (refine the mesh or widen the obstacle)"
+                f"obstacles[{i}] touches {touching.size} node(s) but no element edge: its contact term "
+                f"(lambda_s, lambda_n, lambda_t) acts on no contact surface (refine the mesh or widen the obstacle)"
             )
         c_nodes.append(touching)
         c_owner.append(np.full(touching.size, i))
         c_normals.append(np.broadcast_to(-np.asarray(obstacle.normal, float), (touching.size, 2)))
-        contact_mass = contact_mass + obstacle.lambda_s * op._interleave(
-            op.facet_mass(nodes, facets_within(touching), n)
-        )
+        # the facet mass ∫ N_a N_b times λn n nᵀ + λt (I − n nᵀ) per node block (λn = λt = λs:
+        # the isotropic λs ∫ U·V)
+        normal = np.asarray(obstacle.normal, dtype=float)
+        normal = normal / np.linalg.norm(normal)
+        nn = np.outer(normal, normal)
+        block = obstacle.normal_constant * nn + obstacle.tangential_constant * (np.eye(2) - nn)
+        contact_mass = contact_mass + sp.kron(op.facet_mass(nodes, facets_within(touching), n), block, format="csr")
     c_nodes = np.concatenate(c_nodes) if c_nodes else np.zeros(0, dtype=np.int64)
     c_normals = np.concatenate(c_normals) if c_normals else np.zeros((0, 2))
     c_owner = np.concatenate(c_owner) if c_owner else np.zeros(0, dtype=np.int64)

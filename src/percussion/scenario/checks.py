@@ -111,6 +111,30 @@ def _check_mesh_form(ctx: _Context, mesh: MeshSpec) -> None:
             raise ctx.error(p, f'{p} is missing: a geometry.kind = "rectangle" needs a mesh: {forms}')
 
 
+def _check_contact_form(ctx: _Context, obstacles) -> None:
+    """Each obstacle gives exactly one form of its contact constants: ``lambda_s``
+    (isotropic), or ``lambda_n`` and ``lambda_t`` (normal and tangential)."""
+    forms = "give either lambda_s (isotropic contact) or lambda_n and lambda_t (normal and tangential)"
+    for i, o in enumerate(obstacles):
+        p = f"obstacles[{i}]"
+        split = [k for k in ("lambda_n", "lambda_t") if getattr(o, k) is not None]
+        if o.lambda_s is not None and split:
+            raise ctx.error(
+                f"{p}.lambda_s",
+                f"{p}.lambda_s = {show(o.lambda_s)} and {p}.{split[0]} = {show(getattr(o, split[0]))} are both "
+                f"given: {forms}, not both",
+            )
+        if o.lambda_s is None and not split:
+            raise ctx.error(f"{p}.lambda_s", f"{p}.lambda_s is missing: each [[obstacles]] needs a contact constant: {forms}")
+        if len(split) == 1:
+            other = "lambda_t" if split[0] == "lambda_n" else "lambda_n"
+            raise ctx.error(
+                f"{p}.{other}",
+                f"{p}.{other} is missing: {p}.{split[0]} = {show(getattr(o, split[0]))} needs {other} as well "
+                f"({forms})",
+            )
+
+
 def _default_q_path(q: float) -> tuple[float, ...]:
     """The default continuation path, cut off at the material's ``q``."""
     return (*(e for e in SolverSettings.q_path if e > q), q)
@@ -148,6 +172,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
     geometry, mesh = Geometry(**parts["geometry"]), MeshSpec(**parts["mesh"])
     _check_geometry(ctx, geometry, mesh)
     material = Material(**parts["material"])
+    _check_contact_form(ctx, parts["obstacles"])
     solver = parts["solver"]
     solver.setdefault("q_path", _default_q_path(material.q))
     _check_q_path(ctx, solver["q_path"], material.q)

@@ -115,6 +115,9 @@ def _entries(n: int) -> str:
 
 
 def _suggest(word: str, choices: Sequence[str]) -> str:
-    close = difflib.get_close_matches(word, list(choices), n=1)
-    return f"did you mean {close[0]!r}?" if close else f"valid keys: {', '.join(choices)}"
+    """The closest key (difflib's ratio of at least 0.6; ties go to the key listed first,
+    e.g. ``lambda`` -> ``lambda_s`` before ``lambda_n``, ``lambda_t``), or the valid keys."""
+    scored = [(difflib.SequenceMatcher(None, word, c).ratio(), -i, c) for i, c in enumerate(choices)]
+    close = [t for t in scored if t[0] >= 0.6]
+    return f"did you mean {max(close)[2]!r}?" if close else f"valid keys: {', '.join(choices)}"
 

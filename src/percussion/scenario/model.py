@@ -87,12 +87,31 @@ class Material:
 @dataclass(frozen=True)
 class Obstacle:
     """A flat rigid obstacle face: boundary nodes within ``gap`` of ``segment`` touch it.
-    ``normal`` is the obstacle's unit normal pointing toward the body (eq. 16: ``lambda_s``)."""
+    ``normal`` is the obstacle's unit normal pointing toward the body.
+
+    The contact term is ``lambda_n/2 (U_N + U-_N)² + lambda_t/2 |U_T + U-_T|²`` on the
+    contact surface (normal and tangential parts of ``U + U-``); the paper's isotropic
+    form (eq. 16), ``lambda_s/2 |U + U-|²``, is ``lambda_n = lambda_t = lambda_s``. Give
+    either ``lambda_s`` or both ``lambda_n`` and ``lambda_t`` (checked by
+    :func:`~.checks.from_dict`); :attr:`normal_constant` and :attr:`tangential_constant`
+    are the two constants whichever form was given."""
 
     segment: Segment
     normal: tuple[float, float]
-    lambda_s: float
+    lambda_s: float | None = None
     gap: float = 0.0
+    lambda_n: float | None = None
+    lambda_t: float | None = None
+
+    @property
+    def normal_constant(self) -> float:
+        """``lambda_n``, or ``lambda_s`` in the isotropic form."""
+        return self.lambda_s if self.lambda_n is None else self.lambda_n
+
+    @property
+    def tangential_constant(self) -> float:
+        """``lambda_t``, or ``lambda_s`` in the isotropic form."""
+        return self.lambda_s if self.lambda_t is None else self.lambda_t
 
 
 @dataclass(frozen=True)

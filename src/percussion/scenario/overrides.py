@@ -118,6 +118,25 @@ def _apply_override(data: dict, item: str, label: str) -> dict[str, str]:
     return {f"{top}[{i}].{leaf}": item for i in indices}
 
 
+def _drop_replaced_contact_form(data: dict, notes: dict[str, str]) -> None:
+    """``--set obstacles.lambda_n=... --set obstacles.lambda_t=...`` replaces the file's
+    ``lambda_s`` of those obstacles and ``--set obstacles.lambda_s=...`` their
+    ``lambda_n, lambda_t``: the two forms of the contact constants exclude each other."""
+    tables = data.get("obstacles")
+    if not isinstance(tables, list):
+        return
+    for i, table in enumerate(tables):
+        if not isinstance(table, dict):
+            continue
+        iso = f"obstacles[{i}].lambda_s" in notes
+        split = f"obstacles[{i}].lambda_n" in notes or f"obstacles[{i}].lambda_t" in notes
+        if split and not iso:
+            table.pop("lambda_s", None)
+        elif iso and not split:
+            table.pop("lambda_n", None)
+            table.pop("lambda_t", None)
+
+
 def _drop_replaced_mesh_form(data: dict, notes: dict[str, str]) -> None:
     """``--set mesh.size=...`` replaces the file's ``mesh.nx, mesh.ny`` and ``--set mesh.nx=...``
     (or ``ny``) the file's ``mesh.size``: the two forms of a rectangle's mesh exclude each other."""

@@ -224,7 +224,9 @@ _SECTIONS: dict[str, _Section] = {
         {
             "segment": _Key(_segment, True),
             "normal": _Key(_unit_vector, True),
-            "lambda_s": _Key(_float, True, _NON_NEGATIVE),
+            "lambda_s": _Key(_float, rule=_NON_NEGATIVE),
+            "lambda_n": _Key(_float, rule=_NON_NEGATIVE),
+            "lambda_t": _Key(_float, rule=_NON_NEGATIVE),
             "gap": _Key(_float, rule=_NON_NEGATIVE),
         },
         array=True,

@@ -19,7 +19,7 @@ from .builtin import _builtin_dir, _unknown_builtin, builtin_names
 from .checks import _from_dict
 from .messages import _Context
 from .model import Scenario, ScenarioError
-from .overrides import _apply_override, _drop_replaced_mesh_form
+from .overrides import _apply_override, _drop_replaced_contact_form, _drop_replaced_mesh_form
 from .schema import _SECTIONS, _Section
 
 __all__ = ["load", "to_dict", "to_toml"]
@@ -61,6 +61,7 @@ def load(source: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     for item in overrides:
         notes.update(_apply_override(data, item, label))
     _drop_replaced_mesh_form(data, notes)
+    _drop_replaced_contact_form(data, notes)
     return _from_dict(data, _Context(label, notes), base_dir)
 
 
