@@ -14,7 +14,7 @@ from percussion.output.plots import plot_fragments, plot_lines
 from percussion.output.vtu import read_vtu
 from percussion.post.fragments import find_fragments
 from percussion.post.lines import column_names, default_heights, lines_csv_text, sample_lines
-from percussion.post.regime import REGIMES, classify, fragment_motions
+from percussion.post.regime import MOTIONS, REGIMES, classify, fragment_motions
 
 
 @pytest.fixture
@@ -112,7 +112,7 @@ def test_opening_and_closed_zones(bar):
 def test_fragment_motions_on_a_hand_made_result():
     """The small bar on its three supports, cut at x = 1000 and 3000 (one element each):
     the left piece rebounds from its support and rotates, the middle one stops on the
-    central support, the right one falls without touching (the support under it is
+    central support ("stops on the obstacle"), the right one falls without touching (the support under it is
     removed) — velocities made by hand."""
     s = make(SMALL_BAR, obstacles=SMALL_BAR["obstacles"][:2])
     mesh = build_mesh(s)  # 40 x 4 cells of 100 x 50 mm
@@ -131,7 +131,7 @@ def test_fragment_motions_on_a_hand_made_result():
     l, mid, r = by_place[500.0], by_place[2000.0], by_place[3500.0]
     assert l["touches_obstacles"] == [0] and l["motion"] == "rebounds" and l["rotates"]
     assert l["normal_velocity"] == pytest.approx(5000.0) and l["rotation_speed"] == pytest.approx(2.0 * np.hypot(500.0, 100.0))
-    assert mid["touches_obstacles"] == [1] and mid["motion"] == "stops" and not mid["rotates"]
+    assert mid["touches_obstacles"] == [1] and mid["motion"] == "stops on the obstacle" and not mid["rotates"]
     assert mid["contact_normal_velocity"] == pytest.approx(50.0)
     assert r["touches_obstacles"] == [] and r["reference_obstacle"] == 1 and r["motion"] == "falls"
     assert r["normal_velocity"] == pytest.approx(-6000.0) and r["reference_speed"] == 12500.0
@@ -198,7 +198,7 @@ def test_run_outputs_have_regime_motions_lines_and_fragment_ids(tmp_path):
         assert key in data
     for f in data["fragments"]:
         assert {"area", "centroid", "velocity", "angular_velocity", "fit_residual", "n_cells"} <= set(f)
-        assert f["motion"] in ("stops", "rebounds", "moves toward", "falls", "moves away") and "rotates" in f
+        assert f["motion"] in MOTIONS and "rotates" in f
     for name in ("fragments.png", "lines.png", "lines.csv", "damage.png", "velocity.png", "divergence.png"):
         assert (tmp_path / name).stat().st_size > 100
     header = (tmp_path / "lines.csv").read_text().splitlines()[0]

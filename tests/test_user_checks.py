@@ -27,6 +27,11 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   removed: test_contact_forms_refused[lambda_n without ..., lambda_t without ...];
   ``overrides._drop_replaced_contact_form`` not dropping ``lambda_s``:
   test_anisotropic_obstacles_round_trip_and_override.
+- ``post.regime.fragment_motions``: ``DEFORMS = 0.9`` and ``DEFORMS = 0.01``, the
+  residual test off (``deforms = False``): test_a_piece_that_is_not_rigid_deforms (and the
+  no-obstacle case for 0.9 and off); the tangential part ignored (``moving = False``):
+  test_motion_by_normal_and_tangential_parts[sliding to the right]; ``t`` flipped: three
+  of its cases; the range over two nodes only: test_a_piece_that_is_not_rigid_deforms.
 """
 
 from __future__ import annotations
@@ -332,3 +337,64 @@ def test_anisotropic_obstacles_round_trip_and_override(tmp_path):
     again = load(tmp_path / "s.toml", ["obstacles[1].lambda_s=20"])
     assert (again.obstacles[1].lambda_s, again.obstacles[1].lambda_n, again.obstacles[1].lambda_t) == (20.0, None, None)
     assert again.obstacles[0].lambda_n == 100.0
+
+
+# ------------------------------------------------------------- 4. motion labels
+
+
+def motions_of(U, scenario=None):
+    """fragment_motions of one sound piece, the block of conftest on its floor, with
+    ``U+`` made by hand (the reference speed is max |U-| = 1000 mm/s)."""
+    from types import SimpleNamespace
+
+    from percussion.post.fragments import find_fragments
+    from percussion.post.regime import fragment_motions
+
+    s = make(BLOCK) if scenario is None else scenario
+    p = discretize(s)
+    U = np.broadcast_to(np.asarray(U, dtype=float), (p.n_nodes, 2)) if np.ndim(U) == 1 else U
+    result = SimpleNamespace(mesh=p.mesh, U_plus=U, scenario=s, problem=p)
+    fragments, _ = find_fragments(p.mesh, np.ones(p.n_nodes), U)
+    return fragments, fragment_motions(result, fragments)
+
+
+@pytest.mark.parametrize(
+    "U, motion, vt",
+    [
+        pytest.param([0.0, 5.0], "stops on the obstacle", 0.0, id="still (0.5 % of V)"),
+        pytest.param([300.0, 5.0], "slides", -300.0, id="sliding to the right"),
+        pytest.param([-400.0, 800.0], "rebounds", 400.0, id="rebounds moving left"),
+        pytest.param([0.0, 800.0], "rebounds", 0.0, id="rebounds straight"),
+        pytest.param([50.0, -300.0], "moves toward", -50.0, id="into the floor"),
+    ],
+)
+def test_motion_by_normal_and_tangential_parts(U, motion, vt):
+    """Floor normal n = (0, 1), t = (−1, 0); a part is still at 1 % of 1000 mm/s."""
+    _, (m,) = motions_of(U)
+    assert m["motion"] == motion
+    assert m["normal_velocity"] == pytest.approx(U[1]) and m["tangential_velocity"] == pytest.approx(vt)
+    assert m["normal_velocity_range"] is None
+
+
+def test_a_piece_that_is_not_rigid_deforms():
+    """A bent block (U+_y = 800 − 0.6 (x − 50)², 800 mm/s at mid-span, −700 at the ends):
+    its rigid-fit residual is above 0.2, so it "deforms", with the range of its normal
+    velocity over its nodes and no single normal velocity; the same bend scaled down to
+    a residual below 0.2 (over a rebound) keeps the rigid label."""
+    s = make(BLOCK)
+    x = discretize(s).mesh.nodes[:, 0]
+    bend = 0.6 * (x - 50.0) ** 2
+    fragments, (m,) = motions_of(np.column_stack([np.zeros_like(x), 800.0 - bend]))
+    assert fragments[0].residual > 0.2
+    assert m["motion"] == "deforms" and m["normal_velocity"] is None and m["tangential_velocity"] is None
+    assert m["normal_velocity_range"] == pytest.approx([800.0 - 0.6 * 2500.0, 800.0])
+    fragments, (m,) = motions_of(np.column_stack([np.zeros_like(x), 800.0 - 0.05 * bend]))
+    assert 0.0 < fragments[0].residual < 0.2 and m["motion"] == "rebounds"
+
+
+def test_a_deforming_piece_without_obstacles_gets_its_speed_range():
+    s = make(BLOCK, obstacles=[], clamped=[{"segment": [[0.0, 0.0], [0.0, 50.0]]}],
+             before={"velocity": [0.0, -1000.0]})
+    x = discretize(s).mesh.nodes[:, 0]
+    _, (m,) = motions_of(np.column_stack([np.zeros_like(x), -10.0 * x]), s)  # 0 at the clamp, −1000 at the tip
+    assert m["motion"] == "deforms" and m["speed_range"] == pytest.approx([0.0, 1000.0])

@@ -28,18 +28,29 @@ divergence and whether it is an **opening** fracture, mean ``div U+`` above 1 % 
 ``velocity_scale / h``, or a closed one: the paper's opening and compression modes).
 
 **Fragment motion** (:func:`fragment_motions`): for each fragment, which obstacles its
-cells touch (contact nodes) and whether the piece touches a clamp; its normal velocity
-``v_n = v · n``, ``v`` the translation of its rigid fit (the velocity of its centroid),
-``n`` the normal, pointing toward the body, of the obstacle it touches at the most nodes
-or, when it touches none, of the nearest obstacle (for a touching piece the mean ``U+ · n``
-over its contact nodes is given too, ``contact_normal_velocity``: ``≥ 0`` by
-non-interpenetration); and then its ``motion``:
-``"stops"`` when ``|v_n| ≤ 1 %`` of the reference speed (``max |U-|``, or the speed the
-percussion alone would give the body), ``"rebounds"`` when it touches the obstacle and
-moves away from it (``v_n > 0``), ``"moves away"`` when it moves away without touching,
-``"moves toward"`` when it touches and moves toward it, ``"falls"`` when it moves toward
-it without touching. With no obstacle (a clamped slab) the piece ``"stops"`` when its
-speed ``|v|`` is at most 1 % of the reference speed and ``"moves"`` otherwise.
+cells touch (contact nodes) and whether the piece touches a clamp; ``v`` the translation of
+its rigid fit (the velocity of its centroid), ``n`` the normal, pointing toward the body,
+of the obstacle it touches at the most nodes or, when it touches none, of the nearest
+obstacle; ``v`` is split into its **normal part** ``v_n = v · n`` (``> 0`` away from the
+obstacle) and its **tangential part** ``v_t = v − v_n n`` (``tangential_velocity``: its
+component along ``t = (−n_y, n_x)``). For a touching piece the mean ``U+ · n`` over its
+contact nodes is given too, ``contact_normal_velocity``: ``≥ 0`` by non-interpenetration.
+A part is *still* when its magnitude is at most ``STOP`` = 1 % of the reference speed
+(``max |U-|``, or the speed the percussion alone would give the body). Then ``motion``:
+
+* ``"deforms"`` when the rigid fit does not describe the piece: its ``fit_residual`` is
+  above ``DEFORMS`` = 0.2 (20 % of ``U+`` in the L² norm over the piece is not a rigid
+  motion: a bar that bends). One velocity would mislead: ``normal_velocity_range`` gives
+  ``(min, max)`` of ``U+ · n`` over the piece's nodes (``speed_range``, of ``|U+|``, without
+  obstacles) and ``normal_velocity`` is None;
+* touching an obstacle: ``"stops on the obstacle"`` (both parts still), ``"slides"``
+  (normal part still, tangential part moving: along the obstacle), ``"rebounds"`` (``v_n > 0``,
+  away from it, whatever the tangential part), ``"moves toward"`` (``v_n < 0``);
+* not touching: ``"stops"`` (both parts still), ``"moves"`` (normal part still, moving
+  parallel to the obstacle), ``"moves away"`` (``v_n > 0``), ``"falls"`` (``v_n < 0``);
+* with no obstacle (a clamped slab): ``"stops"`` when ``|v|`` is still and ``"moves"``
+  otherwise.
+
 ``rotates`` is true when ``|ω| × r_max > 1 %`` of the reference speed, ``r_max`` the
 largest distance from the centroid to the fragment's nodes (the fastest rotational
 speed in the piece).
@@ -54,7 +65,7 @@ from scipy.sparse.csgraph import connected_components
 from ..mesh import QuadMesh, contact_nodes
 from .fragments import Fragment, cell_mean, find_fragments
 
-__all__ = ["classify", "damaged_zones", "fragment_motions", "REGIMES"]
+__all__ = ["classify", "damaged_zones", "fragment_motions", "REGIMES", "MOTIONS"]
 
 REGIMES = ("not fractured", "fractured", "fragmented")
 THRESHOLD = 0.5  # a cell is damaged when its mean β+ is at most this
@@ -63,6 +74,10 @@ DIFFUSE_FRACTION = 0.02  # of the body's area: more diffuse damage than this is 
 OPENING = 0.01  # mean div U+ above this × velocity_scale / h: an opening fracture
 STOP = 0.01  # |v_n| at most this × the reference speed: the piece stops
 ROTATION = 0.01  # |ω| r_max above this × the reference speed: the piece rotates
+DEFORMS = 0.2  # rigid-fit residual above this: the piece deforms (no rigid label)
+MOTIONS = (
+    "deforms", "stops on the obstacle", "slides", "rebounds", "moves toward", "stops", "moves", "moves away", "falls",
+)
 
 _DIRECTIONS = np.stack(
     [np.cos(np.pi * np.arange(32) / 32), np.sin(np.pi * np.arange(32) / 32)], axis=1
@@ -209,9 +224,12 @@ def fragment_motions(result, fragments: list[Fragment]) -> list[dict]:
     """For each fragment of ``result`` (a :class:`~percussion.result.Result`), what it does
     after the collision, by the rule of the module docstring: ``touches_obstacles``
     (indices), ``clamped``, ``reference_obstacle`` (index or None), ``normal_velocity``
-    (mm/s, > 0 away from the obstacle; None without obstacles), ``contact_normal_velocity``
-    (None unless it touches), ``speed`` (``|v|``, mm/s), ``motion``, ``rotates``,
-    ``rotation_speed`` (``|ω| r_max``, mm/s) and ``reference_speed`` (mm/s).
+    (mm/s, > 0 away from the obstacle; None without obstacles or when it deforms),
+    ``tangential_velocity`` (mm/s along ``(−n_y, n_x)``; None likewise),
+    ``normal_velocity_range`` / ``speed_range`` (``[min, max]`` over its nodes, mm/s; None
+    unless it deforms), ``contact_normal_velocity`` (None unless it touches), ``speed``
+    (``|v|``, mm/s), ``motion``, ``rotates``, ``rotation_speed`` (``|ω| r_max``, mm/s) and
+    ``reference_speed`` (mm/s).
 
     Uses ``result.mesh``, ``result.U_plus``, ``result.scenario.obstacles``,
     ``result.problem.clamped_dofs`` and ``result.problem.velocity_scale()``."""
@@ -220,6 +238,7 @@ def fragment_motions(result, fragments: list[Fragment]) -> list[dict]:
     touching = [contact_nodes(mesh, o) for o in obstacles]
     clamped_nodes = np.unique(result.problem.clamped_dofs // 2)
     speed = float(result.problem.velocity_scale())
+    still = STOP * speed
     out = []
     for f in fragments:
         nodes = np.unique(mesh.cells[f.cells])
@@ -228,11 +247,15 @@ def fragment_motions(result, fragments: list[Fragment]) -> list[dict]:
         d = mesh.nodes[nodes] - f.centroid
         r_max = float(np.hypot(d[:, 0], d[:, 1]).max())
         rotation_speed = abs(f.angular_velocity) * r_max
+        deforms = bool(f.residual > DEFORMS)
         info = {
             "touches_obstacles": touches,
             "clamped": bool(np.isin(clamped_nodes, nodes).any()),
             "reference_obstacle": None,
             "normal_velocity": None,
+            "tangential_velocity": None,
+            "normal_velocity_range": None,
+            "speed_range": None,
             "contact_normal_velocity": None,
             "speed": float(np.linalg.norm(f.velocity)),
             "motion": None,
@@ -249,15 +272,28 @@ def fragment_motions(result, fragments: list[Fragment]) -> list[dict]:
             else:  # the nearest obstacle
                 ref = min(range(len(obstacles)), key=lambda i: (_segment_distance(f.centroid, obstacles[i].segment), i))
                 n = np.asarray(obstacles[ref].normal, dtype=float)
-            vn = float(f.velocity @ n)
-            if abs(vn) <= STOP * speed:
-                motion = "stops"
-            elif vn > 0:
-                motion = "rebounds" if touches else "moves away"
+            info["reference_obstacle"] = ref
+            if deforms:
+                un = result.U_plus[nodes] @ n
+                info.update(motion="deforms", normal_velocity_range=[float(un.min()), float(un.max())])
             else:
-                motion = "moves toward" if touches else "falls"
-            info.update(reference_obstacle=ref, normal_velocity=vn, motion=motion)
+                vn = float(f.velocity @ n)
+                vt = float(f.velocity @ np.array([-n[1], n[0]]))
+                if abs(vn) <= still:
+                    moving = abs(vt) > still
+                    if touches:
+                        motion = "slides" if moving else "stops on the obstacle"
+                    else:
+                        motion = "moves" if moving else "stops"
+                elif vn > 0:
+                    motion = "rebounds" if touches else "moves away"
+                else:
+                    motion = "moves toward" if touches else "falls"
+                info.update(normal_velocity=vn, tangential_velocity=vt, motion=motion)
+        elif deforms:
+            speeds = np.linalg.norm(result.U_plus[nodes], axis=1)
+            info.update(motion="deforms", speed_range=[float(speeds.min()), float(speeds.max())])
         else:
-            info["motion"] = "stops" if info["speed"] <= STOP * speed else "moves"
+            info["motion"] = "stops" if info["speed"] <= still else "moves"
         out.append(info)
     return out
