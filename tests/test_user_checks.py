@@ -32,6 +32,12 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   no-obstacle case for 0.9 and off); the tangential part ignored (``moving = False``):
   test_motion_by_normal_and_tangential_parts[sliding to the right]; ``t`` flipped: three
   of its cases; the range over two nodes only: test_a_piece_that_is_not_rigid_deforms.
+- ``api._state_from_result``: the missing-file check off:
+  test_before_from_a_missing_file_is_refused; ``SystemExit`` not caught:
+  test_before_from_that_is_not_a_vtu_is_refused; ``checks``: the damage/from pair check
+  off: test_before_damage_with_before_from_is_refused (and the --set case);
+  ``toml_io.to_dict`` keeping ``damage`` with ``from``, ``overrides._drop_replaced_damage``
+  not dropping it: test_set_before_from_replaces_the_files_damage.
 """
 
 from __future__ import annotations
@@ -398,3 +404,48 @@ def test_a_deforming_piece_without_obstacles_gets_its_speed_range():
     x = discretize(s).mesh.nodes[:, 0]
     _, (m,) = motions_of(np.column_stack([np.zeros_like(x), -10.0 * x]), s)  # 0 at the clamp, −1000 at the tip
     assert m["motion"] == "deforms" and m["speed_range"] == pytest.approx([0.0, 1000.0])
+
+
+# ------------------------------------------------------------- 5. small ones
+
+
+def test_version(capsys):
+    from percussion import __version__
+    from percussion.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out == f"percussion {__version__}\n"
+
+
+def test_before_from_a_missing_file_is_refused(tmp_path, capsys):
+    text = BASE.replace("[before]\n", '[before]\nfrom = "results/none/result.vtu"\n')
+    refused(tmp_path, capsys, text, "scenario.toml: before.from = 'results/none/result.vtu': ",
+            "result.vtu does not exist (before.from is relative to the scenario file's folder")
+
+
+def test_before_from_that_is_not_a_vtu_is_refused(tmp_path, capsys):
+    (tmp_path / "notes.vtu").write_text("not a mesh")
+    text = BASE.replace("[before]\n", '[before]\nfrom = "notes.vtu"\n')
+    refused(tmp_path, capsys, text, "before.from = 'notes.vtu': cannot read the earlier result")
+
+
+def test_before_damage_with_before_from_is_refused(tmp_path, capsys):
+    text = BASE.replace("[before]\n", '[before]\nfrom = "earlier.vtu"\ndamage = 0.8\n')
+    refused(tmp_path, capsys, text,
+            "scenario.toml: before.damage = 0.8 and before.from = \"earlier.vtu\" are both given: with before.from "
+            "the damage before is the earlier result's beta+; remove one")
+
+
+def test_set_before_from_replaces_the_files_damage(tmp_path):
+    """The built-ins say damage = 1.0: --set before.from=... drops it (as --set mesh.size
+    drops nx, ny) and to_toml leaves it out, so the file reads back; --set of both is refused."""
+    from percussion.scenario import ScenarioError, to_toml
+
+    s = load("falling-bar", ['before.from="one/result.vtu"'])
+    assert s.before.from_result == "one/result.vtu"
+    (tmp_path / "s.toml").write_text(to_toml(s))
+    assert "damage = " not in (tmp_path / "s.toml").read_text().split("[before]")[1].split("[")[0]
+    assert load(tmp_path / "s.toml").before == s.before
+    with pytest.raises(ScenarioError, match="before.damage = 0.5 and before.from"):
+        load("falling-bar", ['before.from="one/result.vtu"', "before.damage=0.5"])

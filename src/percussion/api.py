@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import time
 from pathlib import Path
 
@@ -35,11 +37,23 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
     from .mesh import MeshError
     from .output.vtu import read_vtu
 
+    import meshio
+
     where = f"{scenario.source}: before.from = {scenario.before.from_result!r}"
-    try:
-        earlier, points, _ = read_vtu(path)
-    except (MeshError, OSError, ValueError) as exc:
-        raise ScenarioError(f"{where}: cannot read the earlier result: {exc}") from None
+    if not Path(path).is_file():
+        what = "is a directory, not a result.vtu" if Path(path).is_dir() else "does not exist"
+        raise ScenarioError(
+            f"{where}: {path} {what} (before.from is relative to the scenario file's folder; "
+            f"run the earlier collision first, or give its result.vtu's path)"
+        )
+    said = io.StringIO()
+    try:  # meshio prints and exits on some files it cannot parse: keep both in the message
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            earlier, points, _ = read_vtu(path)
+    except (MeshError, OSError, ValueError, meshio.ReadError, SystemExit) as exc:
+        detail = " ".join(said.getvalue().split()).removeprefix("Error: ")
+        detail = detail if isinstance(exc, SystemExit) else f"{exc}" + (f" ({detail})" if detail else "")
+        raise ScenarioError(f"{where}: cannot read the earlier result: {detail or 'meshio gave up on it'}") from None
     same = (
         earlier.n_nodes == mesh.n_nodes
         and earlier.n_cells == mesh.n_cells

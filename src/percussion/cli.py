@@ -36,6 +36,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Velocity and damage of a solid after a collision with rigid obstacles "
         "(Freddi–Frémond theory, Q1–P0 finite elements).",
     )
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"percussion {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser(
         "run", help="solve a scenario", description=_RUN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter

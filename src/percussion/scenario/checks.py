@@ -173,6 +173,12 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
     _check_geometry(ctx, geometry, mesh)
     material = Material(**parts["material"])
     _check_contact_form(ctx, parts["obstacles"])
+    if "from_result" in parts["before"] and "damage" in parts["before"]:
+        raise ctx.error(
+            "before.damage",
+            f"before.damage = {show(parts['before']['damage'])} and before.from = {show(parts['before']['from_result'])} "
+            f"are both given: with before.from the damage before is the earlier result's beta+; remove one",
+        )
     solver = parts["solver"]
     solver.setdefault("q_path", _default_q_path(material.q))
     _check_q_path(ctx, solver["q_path"], material.q)

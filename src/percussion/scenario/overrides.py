@@ -137,6 +137,14 @@ def _drop_replaced_contact_form(data: dict, notes: dict[str, str]) -> None:
             table.pop("lambda_t", None)
 
 
+def _drop_replaced_damage(data: dict, notes: dict[str, str]) -> None:
+    """``--set before.from=...`` replaces the file's uniform ``before.damage`` (the damage
+    before is then the earlier result's ``β+``), unless ``before.damage`` is set too."""
+    before = data.get("before")
+    if isinstance(before, dict) and "before.from" in notes and "before.damage" not in notes:
+        before.pop("damage", None)
+
+
 def _drop_replaced_mesh_form(data: dict, notes: dict[str, str]) -> None:
     """``--set mesh.size=...`` replaces the file's ``mesh.nx, mesh.ny`` and ``--set mesh.nx=...``
     (or ``ny``) the file's ``mesh.size``: the two forms of a rectangle's mesh exclude each other."""

@@ -19,7 +19,7 @@ from .builtin import _builtin_dir, _unknown_builtin, builtin_names
 from .checks import _from_dict
 from .messages import _Context
 from .model import Scenario, ScenarioError
-from .overrides import _apply_override, _drop_replaced_contact_form, _drop_replaced_mesh_form
+from .overrides import _apply_override, _drop_replaced_contact_form, _drop_replaced_damage, _drop_replaced_mesh_form
 from .schema import _SECTIONS, _Section
 
 __all__ = ["load", "to_dict", "to_toml"]
@@ -62,6 +62,7 @@ def load(source: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         notes.update(_apply_override(data, item, label))
     _drop_replaced_mesh_form(data, notes)
     _drop_replaced_contact_form(data, notes)
+    _drop_replaced_damage(data, notes)
     return _from_dict(data, _Context(label, notes), base_dir)
 
 
@@ -84,6 +85,8 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
     for name, section in _SECTIONS.items():
         value = getattr(scenario, name)
         out[name] = [_section_dict(v, section) for v in value] if section.array else _section_dict(value, section)
+    if scenario.before.from_result is not None:  # the damage before is the earlier result's
+        out["before"].pop("damage", None)
     return out
 
 
