@@ -165,9 +165,11 @@ def test_lines_through_a_ring_have_gaps_and_the_csv_leaves_them_empty():
     np.testing.assert_allclose(values[0, [0, 2]], [[-40.0, 0.0], [40.0, 0.0]], atol=1e-9)
     assert np.isnan(values[0, [1, 3]]).all()  # the hole, and beyond the ring
     lines = lines_csv_text(x, values, [0.0]).splitlines()
-    assert lines[0] == "x,U+_x (y=0),U+_y (y=0)" and lines[2] == "0.0,," and lines[4] == "60.0,,"
+    assert lines[0] == "x (mm),U+_x at y=0 mm (mm/s),U+_y at y=0 mm (mm/s)"
+    assert lines[2] == "0.0,," and lines[4] == "60.0,,"
     np.testing.assert_allclose([float(v) for v in lines[1].split(",")], [-40.0, -40.0, 0.0], atol=1e-9)
-    assert column_names([25.0, 75.5]) == ["x", "U+_x (y=25)", "U+_y (y=25)", "U+_x (y=75.5)", "U+_y (y=75.5)"]
+    assert column_names([25.0, 75.5]) == ["x (mm)", "U+_x at y=25 mm (mm/s)", "U+_y at y=25 mm (mm/s)",
+                                         "U+_x at y=75.5 mm (mm/s)", "U+_y at y=75.5 mm (mm/s)"]
 
 
 def test_fragment_and_line_pictures(tmp_path, bar):
@@ -202,11 +204,13 @@ def test_run_outputs_have_regime_motions_lines_and_fragment_ids(tmp_path):
     for name in ("fragments.png", "lines.png", "lines.csv", "damage.png", "velocity.png", "divergence.png"):
         assert (tmp_path / name).stat().st_size > 100
     header = (tmp_path / "lines.csv").read_text().splitlines()[0]
-    assert header == "x,U+_x (y=50),U+_y (y=50),U+_x (y=150),U+_y (y=150)"
+    assert header == ("x (mm),U+_x at y=50 mm (mm/s),U+_y at y=50 mm (mm/s),"
+                      "U+_x at y=150 mm (mm/s),U+_y at y=150 mm (mm/s)")
     mesh, _, cells = read_vtu(tmp_path / "result.vtu")
     _, fid = find_fragments(r.mesh, r.beta_plus, r.U_plus)
     np.testing.assert_array_equal(cells["fragment_id"], fid)
     assert cells["fragment_id"].max() == data["n_fragments"] - 1
     assert written["paths"]["fragments"].name == "fragments.png"
     write_outputs(r, tmp_path / "other", line_heights=[20.0])
-    assert (tmp_path / "other" / "lines.csv").read_text().splitlines()[0] == "x,U+_x (y=20),U+_y (y=20)"
+    assert (tmp_path / "other" / "lines.csv").read_text().splitlines()[0] == (
+        "x (mm),U+_x at y=20 mm (mm/s),U+_y at y=20 mm (mm/s)")

@@ -22,6 +22,7 @@ from ..result import Result
 from ..scenario import to_dict
 from ..solver.report import describe_degraded
 from .files import atomic_write_text
+from .units import units_block
 from .plots import plot_cells, plot_damage, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
@@ -167,7 +168,8 @@ def ambiguity(points: list[dict]) -> str:
 
 def summary(result: Result, fragments=None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
-    :func:`find_fragments` when the caller has them already."""
+    :func:`find_fragments` when the caller has them already. ``units`` names the unit of
+    every number (:mod:`percussion.output.units`)."""
     if fragments is None:
         fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
     sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
@@ -175,6 +177,7 @@ def summary(result: Result, fragments=None) -> dict:
     violation = result.constraint_violation
     return {
         "scenario": result.scenario.name,
+        "units": units_block(),
         "mesh": {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h},
         "parameters": to_dict(result.scenario),
         "impact_speed": _impact_speed(result),

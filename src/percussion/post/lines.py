@@ -103,13 +103,15 @@ def sample_lines(
 
 
 def column_names(heights, components=("x", "y")) -> list[str]:
-    """CSV header: ``x``, then ``U+_<c> (y=<height>)`` for each line and component."""
-    return ["x"] + [f"U+_{c} (y={float(y):g})" for y in np.atleast_1d(heights) for c in components]
+    """CSV header with units: ``x (mm)``, then ``U+_<c> at y=<height> mm (mm/s)`` for
+    each line and component."""
+    return ["x (mm)"] + [f"U+_{c} at y={float(y):g} mm (mm/s)" for y in np.atleast_1d(heights) for c in components]
 
 
 def lines_csv_text(x: np.ndarray, values: np.ndarray, heights) -> str:
-    """CSV text: column ``x``, then one column per line and velocity component (mm/s);
-    empty where the point is outside the body."""
+    """CSV text: column ``x`` (mm), then one column per line and velocity component
+    (mm/s), units in the header (:func:`column_names`); empty where the point is outside
+    the body."""
     heights = np.atleast_1d(heights)
     columns = [x] + [values[i, :, j] for i in range(len(heights)) for j in range(values.shape[2])]
     table = np.column_stack(columns)

@@ -1,0 +1,163 @@
+"""What a run writes and says (issue 12, files and conventions): units in summary.json
+and lines.csv.
+
+Mutations checked (each made in ``src/``, seen to make the named tests fail, undone):
+
+- ``output.units.UNITS``: ``fragments[].angular_velocity`` removed, ``regime.zones[].extent``
+  removed: test_every_number_in_the_summary_has_a_unit; ``impulse`` given ``N*s/mm^2``,
+  ``objective`` given ``N*mm``: test_the_units_named;
+  ``units.unit_of`` without the ``*`` fallback: test_every_number_in_the_summary_has_a_unit.
+- ``operators.facet_load`` without the ``0.5`` (each node its facet's whole length):
+  test_the_impulse_is_per_mm_of_boundary.
+- ``post.lines.column_names`` back to ``x``: test_lines_csv_names_its_units.
+- ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
+  test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
+
+from percussion.cli import main
+from percussion.mesh import rectangle
+from percussion.output.units import UNITS, unit_of
+from percussion.post.regime import classify
+
+# the tiny bar of test_cli with a downward blow on the middle of its upper face
+BLOW = (1800.0, 2200.0, -2.0)  # x0, x1 (mm), py (N s/mm^2)
+TINY = f"""
+name = "tiny-bar"
+[geometry]
+kind = "rectangle"
+length = 4000.0
+height = 200.0
+[mesh]
+nx = 20
+ny = 2
+{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}
+[[percussions]]
+segment = [[{BLOW[0]}, 200.0], [{BLOW[1]}, 200.0]]
+impulse = [0.0, {BLOW[2]}]
+
+[before]
+velocity = [0.0, -1562.5]
+[solver]
+q_path = [2.0, 1.01]
+starts = ["direct"]
+"""
+
+
+def write_tiny(folder, text=TINY):
+    path = folder / "tiny.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("units")
+    code = main(["run", str(write_tiny(d)), "--out", str(d / "out"), "--quiet"])
+    return d, code, json.loads((d / "out" / "summary.json").read_text(encoding="utf-8"))
+
+
+def is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def is_array(v) -> bool:
+    """A number or a (nested) list of numbers: a point, a segment."""
+    return is_number(v) or (isinstance(v, list) and bool(v) and all(is_array(x) for x in v))
+
+
+def numeric_leaves(obj, path=""):
+    """``(path, value)`` of every number (or None, a number's absence) of a JSON tree,
+    list elements as ``[]``; (nested) lists of numbers count as one leaf."""
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            yield from numeric_leaves(value, f"{path}.{key}" if path else key)
+    elif isinstance(obj, list):
+        if is_array(obj):
+            yield path, obj
+        else:
+            for value in obj:
+                if isinstance(value, (dict, list)):
+                    yield from numeric_leaves(value, f"{path}[]")
+    elif obj is None or is_number(obj):
+        yield path, obj
+
+
+def test_every_number_in_the_summary_has_a_unit(run_dir):
+    _, code, s = run_dir
+    assert code == 0
+    # the tiny bar has no damaged zone: add the regime of a bar cut by a band
+    bar = rectangle(400.0, 40.0, 20, 4)
+    x = bar.nodes[:, 0]
+    beta = np.where(np.abs(x - 200.0) <= 20.0, 0.0, 1.0)
+    s = dict(s, regime=classify(bar, beta, div_U_plus=np.ones(bar.n_cells), velocity_scale=1000.0))
+    assert s["regime"]["zones"]
+    missing = sorted({p for p, _ in numeric_leaves({k: v for k, v in s.items() if k != "units"})
+                      if unit_of(p) is None})
+    assert missing == []
+
+
+def test_the_units_named(run_dir):
+    _, _, s = run_dir
+    units = s["units"]
+    assert "N, mm, s" in units["system"] and "per mm of depth" in units["system"]
+    assert units["keys"] == UNITS
+    expected = {
+        "impact_speed": "mm/s",
+        "fragments[].velocity": "mm/s",
+        "fragments[].angular_velocity": "rad/s",
+        "fragments[].area": "mm^2",
+        "mesh.h": "mm",
+        "objective": "N*mm per mm of depth",
+        "objective_terms.kinetic": "N*mm per mm of depth",
+        "energy_balance.dissipated_volume": "N*mm per mm of depth",
+        "energy_balance.relative_discrepancy": "1",
+        "kinetic_energy_after": "N*mm per mm of depth",
+        "regime.zones[].mean_div_U_plus": "1/s",
+        "wall_time_s": "s",
+        "parameters.material.rho": "N*s^2/mm^4",
+    }
+    assert {k: unit_of(k) for k in expected} == expected
+    assert unit_of("impulse").startswith("N*s/mm ")
+    assert unit_of("parameters.percussions[].impulse").startswith("N*s/mm^2 ")
+    assert units["fields"]["U_plus"] == "mm/s" and units["fields"]["div_U_plus"] == "1/s"
+    assert units["fields"]["pressure"] == "N*s/mm^2"
+
+
+def test_the_impulse_is_per_mm_of_boundary(run_dir):
+    """``impulse`` in N s/mm^2 on a segment of length L: the summary's total is |py| L
+    (N s per mm of depth), and its work is ∫ P·U+ over the segment."""
+    _, _, s = run_dir
+    x0, x1, py = BLOW
+    assert s["impulse"] == pytest.approx(abs(py) * (x1 - x0), rel=1e-12)
+    assert s["parameters"]["percussions"][0]["impulse"] == [0.0, py]
+
+
+def test_lines_csv_names_its_units(run_dir):
+    d, _, _ = run_dir
+    header = (d / "out" / "lines.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert header[0] == "x (mm)"
+    assert header[1:] == ["U+_x at y=50 mm (mm/s)", "U+_y at y=50 mm (mm/s)",
+                          "U+_x at y=150 mm (mm/s)", "U+_y at y=150 mm (mm/s)"]
+
+
+def test_the_built_ins_and_the_readme_state_one_unit_of_percussion():
+    from pathlib import Path
+
+    from percussion.scenario import builtin_names, builtin_text
+
+    for name in builtin_names():
+        text = builtin_text(name)
+        assert "impulses in N s)" not in text and "N s per mm of boundary" not in text, name
+        if "impulse" in text:
+            assert "N s/mm^2" in text, name
+    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    assert "impulse per unit length" not in readme and "N·s/mm²" in readme
