@@ -10,6 +10,10 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
 - ``operators.facet_load`` without the ``0.5`` (each node its facet's whole length):
   test_the_impulse_is_per_mm_of_boundary.
 - ``post.lines.column_names`` back to ``x``: test_lines_csv_names_its_units.
+- ``output.report.write_outputs``: ``beta_before`` left out, ``field_data`` not passed:
+  test_result_vtu_has_beta_before_and_field_data; ``output.vtu._field_data_xml``: the
+  NaN check off, the ``=`` check off: test_field_data_refusals; ``quoteattr`` replaced by
+  plain ``"..."`` quoting: test_field_data_refusals (the file no longer parses).
 - ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
   test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
 """
@@ -26,6 +30,7 @@ from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
 from percussion.cli import main
 from percussion.mesh import rectangle
 from percussion.output.units import UNITS, unit_of
+from percussion.output.vtu import read_field_data, read_vtu, write_vtu
 from percussion.post.regime import classify
 
 # the tiny bar of test_cli with a downward blow on the middle of its upper face
@@ -161,3 +166,36 @@ def test_the_built_ins_and_the_readme_state_one_unit_of_percussion():
             assert "N s/mm^2" in text, name
     readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
     assert "impulse per unit length" not in readme and "N·s/mm²" in readme
+
+
+def test_result_vtu_has_beta_before_and_field_data(run_dir):
+    """Read back with meshio (as ParaView's reader sees the file): beta_before a point
+    field, and the field data the summary's values."""
+    import meshio
+
+    d, _, s = run_dir
+    m = meshio.read(d / "out" / "result.vtu")
+    assert m.point_data["beta_before"].shape == (63,)
+    np.testing.assert_array_equal(m.point_data["beta_before"], 1.0)  # the bar is sound before
+    assert set(m.field_data) == {"scenario=tiny-bar", "J", "impact_speed", "impulse", "kkt_residual",
+                                 "n_fragments", "converged"}
+    assert m.field_data["J"][0] == s["objective"] and m.field_data["impact_speed"][0] == 1562.5
+    assert m.field_data["converged"].dtype == np.int8 and m.field_data["converged"][0] == 1
+    assert read_field_data(d / "out" / "result.vtu") == {
+        "scenario": "tiny-bar", "J": s["objective"], "impact_speed": 1562.5, "impulse": s["impulse"],
+        "kkt_residual": s["kkt_residual"], "n_fragments": 1, "converged": True,
+    }
+    # the fields are where they were: the file still reads as a mesh with its fields
+    mesh, point, cell = read_vtu(d / "out" / "result.vtu")
+    assert mesh.n_nodes == 63 and {"U_plus", "beta_plus", "beta_before"} <= set(point) and "fragment_id" in cell
+
+
+def test_field_data_refusals(tmp_path):
+    mesh = rectangle(2.0, 1.0, 2, 1)
+    for bad, match in (({"J": float("nan")}, "NaN"), ({"a=b": 1.0}, "must not hold")):
+        with pytest.raises(ValueError, match=match):
+            write_vtu(tmp_path / "out.vtu", mesh, {"u": np.zeros(mesh.n_nodes)}, field_data=bad)
+        assert list(tmp_path.iterdir()) == []
+    path = write_vtu(tmp_path / "ok.vtu", mesh, field_data={"name": 'a "quoted" <name>', "flag": False, "n": 7})
+    back = read_field_data(path)
+    assert back == {"name": 'a "quoted" <name>', "flag": False, "n": 7} and isinstance(back["n"], int)

@@ -19,8 +19,10 @@ _RUN_HELP = """\
 Solve one collision and write its results to DIR (default results/<name>/):
   summary.json      J and its terms, constraint violations, KKT residual, energies,
                     fragments (area, velocity, angular velocity), timings
-  result.vtu        fields for ParaView: U_plus, beta_plus, U_before, contact_reaction
-                    (point data); div_U_plus, strain_rate_norm, pressure, fragment_id (cells)
+  result.vtu        fields for ParaView: U_plus, beta_plus, U_before, beta_before,
+                    contact_reaction (point data); div_U_plus, strain_rate_norm, pressure,
+                    fragment_id (cells); field data: scenario, J, impact_speed, impulse,
+                    kkt_residual, n_fragments, converged
   damage.png        β+ (1 = sound, 0 = broken)
   velocity.png      |U+| and arrows
   divergence.png    div U+ (opening fractures show as div U+ > 0)

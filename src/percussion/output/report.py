@@ -36,6 +36,7 @@ __all__ = [
     "regime",
     "fragment_dicts",
     "title_tag",
+    "vtu_field_data",
     "FRAGMENT_THRESHOLD",
     "OUTPUT_FILES",
 ]
@@ -226,6 +227,21 @@ def _finite(obj):
     return obj
 
 
+def vtu_field_data(data: dict) -> dict:
+    """What ``result.vtu`` carries as field data (ParaView's "Field Data"): the scenario's
+    name, ``J``, the impact speed (mm/s), the applied impulse (N s per mm of depth), the
+    KKT residual, the number of pieces and whether the run converged."""
+    return {
+        "scenario": data["scenario"],
+        "J": data["objective"],
+        "impact_speed": data["impact_speed"],
+        "impulse": data["impulse"],
+        "kkt_residual": data["kkt_residual"],
+        "n_fragments": data["n_fragments"],
+        "converged": bool(data["converged"]),
+    }
+
+
 def title_tag(name: str, data: dict) -> str:
     """``name, |U-| = 12.5 m/s, fractured, 7 piece(s)`` (with the impulse when there is one)."""
     speed = f"|U-| = {data['impact_speed'] / 1000.0:.4g} m/s"
@@ -253,6 +269,7 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
             "U_plus": result.U_plus,
             "beta_plus": result.beta,
             "U_before": result.U_before,
+            "beta_before": result.beta_before,
             "contact_reaction": contact,
         },
         cell_data={
@@ -261,6 +278,7 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
             "pressure": pressure,
             "fragment_id": fragment_id,
         },
+        field_data=vtu_field_data(data),
     )
     tag = title_tag(result.scenario.name, data)
     heights = default_heights(result.mesh) if line_heights is None else tuple(float(y) for y in line_heights)
