@@ -6,9 +6,11 @@ points strictly inside, random directions, random Newton right-hand sides) to 1e
 relative; a whole velocity step solved with each kernel set reaches the same objective to
 1e-9 relative; the ``kernels`` setting is read, checked and falls back to numpy with a
 warning where numba cannot be imported; a function whose cache has nowhere to go is
-compiled without one.
+compiled without one; a division by zero gives ``inf``/``nan`` as in numpy; the
+preloading done before the starts' workers are forked compiles what the solver calls.
 
-Mutations checked (each made in ``kernels.py``, the test seen failing, the code restored):
+Mutations checked (each made in ``kernels.py``, or in ``interior_point.py`` where its class is
+named; the test seen failing; the code restored):
 ``point_terms`` with ``t^(q−2) = p·t`` instead of ``p/t`` →
 ``test_point_terms_match_numpy[1.01]`` and ``[2.0]``; ``point_terms`` dropping the
 ``t > rigid`` test → ``test_point_terms_match_numpy``, all three; ``nt_scaling`` with
@@ -24,7 +26,11 @@ skipping the node blocks → same test; ``_ReducedSystem.pos_pair`` keeping the 
 entries → same test (the SLAB case has clamps); ``kernel_set`` ignoring the setting
 (always numba) → ``test_a_velocity_step_reaches_the_same_objective_with_both_kernel_sets``
 (``kernels.name`` check); ``_jit`` without the ``RuntimeError`` fallback →
-``test_a_kernel_without_a_cache_directory_is_compiled_without_one``.
+``test_a_kernel_without_a_cache_directory_is_compiled_without_one``; ``_jit`` with
+``error_model="python"`` → ``test_kernels_follow_numpy_on_a_division_by_zero``;
+``warm_up`` passing read-only ``a``, ``b`` (``np.broadcast_to``), and
+``ConeQPSolver.solve`` passing them read-only (its ``np.array`` copies undone) →
+``test_preloading_compiles_what_the_solver_calls``.
 """
 
 import warnings
@@ -231,3 +237,50 @@ def test_a_kernel_without_a_cache_directory_is_compiled_without_one(monkeypatch)
     f = kernels._jit(twice)
     assert f(1.5) == 3.0
     assert isinstance(f._cache, caching.NullCache)
+
+
+_PRELOAD = """
+import numpy as np
+from percussion.discrete import discretize
+from percussion.scenario import InteriorPointSettings
+from percussion.solver import kernels
+from percussion.solver.interior_point import ConeQPSolver, preload_kernels
+from percussion.solver.velocity import VelocityStep
+from conftest import SMALL_BAR, make
+
+names = [n for n in kernels.__all__ if n not in ("NumbaKernels", "warm_up")]
+preload_kernels(InteriorPointSettings())
+before = {n: len(getattr(kernels, n).signatures) for n in names}
+p = discretize(make(SMALL_BAR, mesh={"nx": 8, "ny": 2}))
+step = VelocityStep(p, 1.01)
+ConeQPSolver(step.qp).solve(*step.point_costs(p.beta_before, np.full(p.rule.n_points, 1e3)), p.U_before / step.V)
+after = {n: len(getattr(kernels, n).signatures) for n in names}
+print(before == after and min(before.values()) == 1, before, after)
+"""
+
+
+def test_preloading_compiles_what_the_solver_calls():
+    """``preload_kernels`` (called before the starts' workers are forked) compiles every
+    kernel for the very argument types the solver passes: a solve afterwards compiles
+    nothing more (in a fresh process, so that no other test's compilations count)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tests = str(Path(__file__).parent)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", _PRELOAD], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.startswith("True"), out
+
+
+def test_kernels_follow_numpy_on_a_division_by_zero(data):
+    """A point on its cone's boundary to rounding (``det λ = 0``) gives ``inf``/``nan`` as
+    in numpy, which the iteration detects, not a ``ZeroDivisionError``."""
+    rng, s, z, a, b = data
+    sc = NumbaKernels.scaling(s, z, np.zeros(NG))
+    lam = sc[2]
+    lam[1:, 0] = 0.0
+    lam[0, 0] = 0.0
+    out = NumbaKernels.complementarity_rhs(sc)
+    assert not np.all(np.isfinite(out[:, 0])) and np.all(np.isfinite(out[:, 1:]))

@@ -38,6 +38,7 @@ from ..discrete import DiscreteProblem
 from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
+from .interior_point import preload_kernels
 from .report import StartReport, describe_degraded
 from ..scenario.settings import STARTS, SolverSettings
 
@@ -211,6 +212,8 @@ def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle) -> 
     the last state each one reported."""
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
+        preload_kernels(settings.interior_point)  # once here, not once per worker
     events = ctx.Queue()
     procs = {name: ctx.Process(target=_worker, args=(name, problem, settings, plan[name], events), daemon=True) for name in todo}
     for proc in procs.values():

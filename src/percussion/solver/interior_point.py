@@ -44,7 +44,7 @@ import scipy.sparse as sp
 from ..scenario.settings import KERNELS, InteriorPointSettings
 from .cones import NTScaling, dot, jordan, jordan_solve, max_step_nonneg, max_step_soc, strictly_inside
 
-__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus", "NumpyKernels", "kernel_set"]
+__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus", "NumpyKernels", "kernel_set", "preload_kernels"]
 
 
 class IPMStatus(StrEnum):
@@ -323,6 +323,19 @@ class NumpyKernels:
 _FALLBACK_WARNED = False
 
 
+def preload_kernels(settings: InteriorPointSettings) -> None:
+    """Load (or compile) the kernels ``settings.kernels`` names in this process, so that the
+    processes forked from it (the starts' workers) inherit them instead of each importing
+    numba and loading them (about 0.35 s of CPU each); nothing for numpy, or where numba
+    cannot be imported (the solver then warns, in the worker)."""
+    if settings.kernels == "numba":
+        try:
+            from .kernels import warm_up
+        except Exception:
+            return
+        warm_up()
+
+
 def kernel_set(name: str, solver: "ConeQPSolver"):
     """The kernel set ``name`` (:data:`~percussion.scenario.settings.KERNELS`) bound to
     ``solver``'s data. ``"numba"`` falls back to numpy, with one warning per process,
@@ -393,8 +406,8 @@ class ConeQPSolver:
         qp, ng, st, kern = self.qp, self.ng, self.settings, self.kernels
         tol = st.tolerance if tol is None else tol
         q = qp.q
-        a = np.ascontiguousarray(np.broadcast_to(a, (ng,)), dtype=np.float64)
-        b = np.ascontiguousarray(np.broadcast_to(b, (ng,)), dtype=np.float64)
+        a = np.array(np.broadcast_to(a, (ng,)), dtype=np.float64)  # contiguous and writable,
+        b = np.array(np.broadcast_to(b, (ng,)), dtype=np.float64)  # as the kernels are compiled for
         free = self.free
         E, ET, G, GT = self.E, self.ET, self.G, self.GT
 

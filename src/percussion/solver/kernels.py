@@ -29,7 +29,21 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["NumbaKernels"]
+__all__ = [
+    "NumbaKernels",
+    "assemble",
+    "complementarity_rhs",
+    "cone_residuals",
+    "gap_after",
+    "inside_after",
+    "max_step",
+    "nt_scaling",
+    "point_terms",
+    "recover",
+    "reduce_rhs",
+    "restore_stationarity",
+    "warm_up",
+]
 
 
 def _jit(fn):
@@ -344,6 +358,29 @@ def assemble(data, pos_pair, pos_node, E_local, w, eta, c_rank, D, G_cell, G_nod
                 p = pos_node[n, i, j]
                 if p >= 0:
                     data[p] += D[m + n] * (G_node[n, i] * G_node[n, j])
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel for the argument types the solver
+    passes, on a one-cell problem: processes forked afterwards inherit the machine code."""
+    ng, m = 4, 1
+    s = np.empty((4, ng))
+    s[0], s[1:] = 2.0, 0.5
+    a, b, d2 = np.ones(ng), np.ones(ng), np.ones(ng)
+    r_t, d2, _, _, _, _, _, _ = point_terms(s, s.copy(), a, b, 1.01, 1e-11)
+    w, eta, lam, kappa, c_rank = nt_scaling(s, s.copy(), d2)
+    data = np.zeros(1)
+    assemble(data, np.full((m, 36), -1, dtype=np.int64), np.full((1, 2, 2), -1, dtype=np.int64), np.zeros((m, 4, 3, 8)),
+             w, eta, c_rank, np.ones(m + 1), np.zeros((m, 8)), np.zeros((1, 2)))
+    R3 = complementarity_rhs(lam, w, eta, lam, lam, 0.0, False)
+    u, _ = reduce_rhs(w, eta, kappa, r_t, R3)
+    ds, dz = recover(w, eta, kappa, r_t, u, np.zeros((3, ng)))
+    cone_residuals(w, eta, d2, r_t, R3, ds, dz)
+    sl = np.ones(2)
+    max_step(s, ds, s, dz, sl, sl.copy(), sl.copy(), sl.copy())
+    gap_after(s, ds, s, dz, sl, sl.copy(), sl.copy(), sl.copy(), 0.5)
+    inside_after(s, ds, s, dz, 0.5)
+    restore_stationarity(s, s.copy(), a, b, 1.01, 1e-8)
 
 
 # ---------------------------------------------------------------- the kernel set
