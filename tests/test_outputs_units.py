@@ -1,5 +1,6 @@
 """What a run writes and says (issue 12, files and conventions): units in summary.json
-and lines.csv.
+and lines.csv, result.vtu's beta_before and field data, the output folder that holds
+another scenario's results.
 
 Mutations checked (each made in ``src/``, seen to make the named tests fail, undone):
 
@@ -14,6 +15,14 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_result_vtu_has_beta_before_and_field_data; ``output.vtu._field_data_xml``: the
   NaN check off, the ``=`` check off: test_field_data_refusals; ``quoteattr`` replaced by
   plain ``"..."`` quoting: test_field_data_refusals (the file no longer parses).
+- ``cli._run``: ``check_output_folder`` not called: test_another_scenarios_results_are_not_replaced;
+  the own-restart exemption off: test_restart_from_the_folders_own_checkpoint_may_change_parameters;
+  any ``--restart`` exempt: the same test (another folder's checkpoint); ``--force``
+  ignored: test_another_scenarios_results_are_not_replaced.
+- ``output.report.recorded_parameters``: the checkpoint not read:
+  test_another_name_and_an_interrupted_run_are_named; a JSON error not caught:
+  test_an_unreadable_summary_is_not_replaced; ``_flatten`` not descending into lists of
+  tables, ``differing_keys`` ignoring keys on one side only: test_differing_keys.
 - ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
   test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
 """
@@ -199,3 +208,69 @@ def test_field_data_refusals(tmp_path):
     path = write_vtu(tmp_path / "ok.vtu", mesh, field_data={"name": 'a "quoted" <name>', "flag": False, "n": 7})
     back = read_field_data(path)
     assert back == {"name": 'a "quoted" <name>', "flag": False, "n": 7} and isinstance(back["n"], int)
+
+
+# ---------------------------------------------------------------- the output folder
+
+
+def run_quiet(capsys, *args) -> tuple[int, str]:
+    code = main(["run", *args, "--quiet"])
+    return code, capsys.readouterr().err
+
+
+def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
+    path, out = write_tiny(tmp_path), tmp_path / "out"
+    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    code, err = run_quiet(capsys, str(path), "--out", str(out), "--set", "mesh.ny=3", "--set", "material.w=3000")
+    assert code == 2
+    assert err.startswith(f"percussion: error: {out}/ holds the results of tiny-bar with other parameters "
+                          "(its summary.json differs in material.w, mesh.ny); run with --force")
+    assert err.count("\n") == 1 and "--out DIR" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing touched
+    # the same scenario again replaces its own results
+    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+    # --force replaces them
+    assert run_quiet(capsys, str(path), "--out", str(out), "--set", "mesh.ny=3", "--force")[0] == 0
+    assert json.loads((out / "summary.json").read_text())["parameters"]["mesh"]["ny"] == 3
+
+
+def test_another_name_and_an_interrupted_run_are_named(tmp_path, capsys):
+    path, out = write_tiny(tmp_path), tmp_path / "out"
+    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+    (out / "summary.json").unlink()  # as an interrupted run leaves it: only the checkpoint
+    code, err = run_quiet(capsys, str(write_tiny(tmp_path, TINY.replace('"tiny-bar"', '"other"'))), "--out", str(out))
+    assert code == 2
+    assert f"{out}/ holds the results of another scenario, 'tiny-bar' (its checkpoint.npz differs in name)" in err
+
+
+def test_an_unreadable_summary_is_not_replaced(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{not json", encoding="utf-8")
+    code, err = run_quiet(capsys, str(write_tiny(tmp_path)), "--out", str(out))
+    assert code == 2 and "holds a summary.json that cannot be read" in err and "--force" in err
+    assert (out / "summary.json").read_text(encoding="utf-8") == "{not json"
+
+
+def test_restart_from_the_folders_own_checkpoint_may_change_parameters(tmp_path, capsys):
+    path, out = write_tiny(tmp_path), tmp_path / "out"
+    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+    code, err = run_quiet(capsys, str(path), "--out", str(out), "--restart", str(out / "checkpoint.npz"),
+                          "--set", "solver.max_iterations=45")
+    assert code == 0, err
+    assert json.loads((out / "summary.json").read_text())["parameters"]["solver"]["max_iterations"] == 45
+    # another folder's checkpoint does not open this folder
+    other = tmp_path / "other"
+    assert run_quiet(capsys, str(path), "--out", str(other), "--set", "material.w=3000")[0] == 0
+    code, err = run_quiet(capsys, str(path), "--out", str(other), "--restart", str(out / "checkpoint.npz"))
+    assert code == 2 and "differs in material.w" in err
+
+
+def test_differing_keys():
+    from percussion.output.report import differing_keys
+
+    a = {"name": "x", "mesh": {"nx": 2}, "obstacles": [{"gap": 0.0}, {"gap": 1.0}], "v": [0.0, 1.0]}
+    assert differing_keys(a, a) == []
+    b = {"name": "x", "mesh": {"size": 5.0}, "obstacles": [{"gap": 0.0}], "v": [0.0, 2.0]}
+    assert differing_keys(a, b) == ["mesh.nx", "mesh.size", "obstacles[1].gap", "v"]

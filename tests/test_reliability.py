@@ -212,7 +212,7 @@ def test_failed_run_leaves_no_stale_result(tmp_path, capsys, monkeypatch):
     path, out = write_toml(tmp_path, FRACTURE), tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     NaNOnCall(monkeypatch, bad=1)
-    assert main(["run", str(path), "--out", str(out), "--quiet", "--set", 'solver.starts=["direct"]']) == 4
+    assert main(["run", str(path), "--out", str(out), "--quiet", "--set", 'solver.starts=["direct"]', "--force"]) == 4
     assert {p.name for p in out.iterdir()} <= {"checkpoint.npz"}
 
 

@@ -29,6 +29,8 @@ Solve one collision and write its results to DIR (default results/<name>/):
   fragments.png     cells coloured by piece, each piece's velocity as an arrow
   lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
   checkpoint.npz    solver state after every outer iteration (for --restart)
+DIR holding another scenario's results (summary.json's parameters differ) is refused
+(exit 2, naming the keys) unless --force or --restart DIR/checkpoint.npz.
 """
 
 
@@ -55,6 +57,11 @@ def _parser() -> argparse.ArgumentParser:
         help="override a scenario key, e.g. --set material.rho=3e-6 --set before.velocity=[0,-6250] (repeatable)",
     )
     run.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (parameters may differ)")
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the results of another scenario in DIR (refused otherwise: exit 2 naming the differing keys)",
+    )
     run.add_argument(
         "--quiet", action="store_true", help="print only the final line (the default when stdout is not a terminal)"
     )
@@ -93,12 +100,17 @@ def _progress(quiet: bool):
 
 def _run(args) -> int:
     from . import api
-    from .output.report import clear_outputs, write_outputs
+    from .output.report import check_output_folder, clear_outputs, write_outputs
+    from .scenario import to_dict
     from .solver import SolverFailure
 
     scenario = api.load(args.scenario, args.set)
     out = Path(args.out) if args.out else Path("results") / scenario.name
     checkpoint = out / "checkpoint.npz"
+    # continuing the folder's own run (--restart DIR/checkpoint.npz, parameters possibly
+    # changed) replaces its results by design; anything else must match them or --force
+    own_restart = args.restart is not None and Path(args.restart).resolve() == checkpoint.resolve()
+    check_output_folder(out, to_dict(scenario), force=args.force or own_restart)
     if not args.quiet:
         print(f"percussion: {scenario.name} -> {out}/", flush=True)
     t0 = time.perf_counter()
@@ -157,6 +169,7 @@ def _run(args) -> int:
 
 def main(argv=None) -> int:
     from .mesh import MeshError
+    from .output.report import OutputFolderError
     from .scenario import ScenarioError, builtin_names, builtin_text
     from .solver import CheckpointError
 
@@ -170,7 +183,7 @@ def main(argv=None) -> int:
             print(builtin_text(args.name), end="")
             return EXIT_OK
         return _run(args)
-    except (ScenarioError, MeshError, CheckpointError) as exc:
+    except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
 

@@ -33,6 +33,10 @@ __all__ = [
     "ambiguity",
     "write_outputs",
     "clear_outputs",
+    "check_output_folder",
+    "differing_keys",
+    "recorded_parameters",
+    "OutputFolderError",
     "regime",
     "fragment_dicts",
     "title_tag",
@@ -58,6 +62,83 @@ OUTPUT_FILES = (
     "lines.csv",
     "lines.png",
 )
+
+
+class OutputFolderError(ValueError):
+    """The output folder holds the results of another scenario (see :func:`check_output_folder`)."""
+
+
+def _flatten(obj, prefix: str = "") -> dict:
+    """``{"mesh.nx": 200, "obstacles[0].lambda_s": 100.0, ...}``: dicts by ``.``, lists of
+    dicts by ``[i]``; other lists are values."""
+    if isinstance(obj, dict):
+        out = {}
+        for key, value in obj.items():
+            out.update(_flatten(value, f"{prefix}.{key}" if prefix else str(key)))
+        return out
+    if isinstance(obj, list) and obj and all(isinstance(v, dict) for v in obj):
+        out = {}
+        for i, value in enumerate(obj):
+            out.update(_flatten(value, f"{prefix}[{i}]"))
+        return out
+    return {prefix: obj}
+
+
+def differing_keys(a: dict, b: dict) -> list[str]:
+    """The dotted keys whose values differ between two scenario dictionaries (``to_dict``),
+    a key present in only one of them included; sorted."""
+    fa, fb = _flatten(a), _flatten(b)
+    return sorted(k for k in fa.keys() | fb.keys() if k not in fa or k not in fb or fa[k] != fb[k])
+
+
+def recorded_parameters(out_dir: str | Path) -> dict | None:
+    """The scenario whose results ``out_dir`` holds: ``summary.json``'s ``parameters``, or
+    (an interrupted run: no summary) the scenario recorded in ``checkpoint.npz``; None
+    for a folder holding neither. Raises :class:`OutputFolderError` for a summary that
+    cannot be read."""
+    out = Path(out_dir)
+    summary_path = out / "summary.json"
+    if summary_path.is_file():
+        try:
+            parameters = json.loads(summary_path.read_text(encoding="utf-8"))["parameters"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise OutputFolderError(
+                f"{out}/ holds a summary.json that cannot be read ({type(exc).__name__}: {exc}), so whose "
+                "results it holds is unknown; run with --force to replace them, or --out DIR to write elsewhere"
+            ) from None
+        return parameters if isinstance(parameters, dict) else None
+    if (out / "checkpoint.npz").is_file():
+        from ..solver import CheckpointError, load_checkpoint
+
+        try:
+            return load_checkpoint(out / "checkpoint.npz").scenario
+        except CheckpointError:
+            return None
+    return None
+
+
+def check_output_folder(out_dir: str | Path, parameters: dict, force: bool = False) -> None:
+    """Refuse to write into ``out_dir`` when it holds the results (or the checkpoint of an
+    interrupted run) of another scenario: ``parameters`` (``to_dict`` of the new scenario)
+    against :func:`recorded_parameters`. Raises :class:`OutputFolderError` naming the
+    differing keys, unless ``force``."""
+    if force:
+        return
+    recorded = recorded_parameters(out_dir)
+    if recorded is None:
+        return
+    keys = differing_keys(recorded, parameters)
+    if not keys:
+        return
+    shown = ", ".join(keys[:8]) + (f" and {len(keys) - 8} more" if len(keys) > 8 else "")
+    source = "summary.json" if (Path(out_dir) / "summary.json").is_file() else "checkpoint.npz"
+    name = parameters.get("name")
+    whose = (f"{name} with other parameters" if recorded.get("name") == name
+             else f"another scenario, {recorded.get('name')!r}")
+    raise OutputFolderError(
+        f"{Path(out_dir)}/ holds the results of {whose} (its {source} differs in {shown}); "
+        "run with --force to replace them, or --out DIR to write elsewhere"
+    )
 
 
 def clear_outputs(out_dir: str | Path) -> None:
