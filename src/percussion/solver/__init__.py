@@ -22,11 +22,13 @@ share one interpreter lock); the parent process writes the checkpoint and the pr
 from __future__ import annotations
 
 import copy
+import ctypes
 import json
 import multiprocessing
 import os
 import queue as queue_module
 import signal
+import sys
 import threading
 import traceback
 from dataclasses import asdict, replace
@@ -190,10 +192,26 @@ def _run_start(name: str, problem, settings: SolverSettings, state: SolverState,
     emit("done", name, out)
 
 
-def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events) -> None:
-    """Body of a worker process: one start, its events sent to the parent."""
+def _die_with_parent() -> None:
+    """Ask the kernel to kill this process when its parent dies (Linux ``prctl``
+    ``PR_SET_PDEATHSIG``): a parent killed with SIGKILL cannot terminate its workers, and
+    without this they would compute on, holding the parent's pipes, until their next event."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # the parent check in emit() remains
+
+
+def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int) -> None:
+    """Body of a worker process: one start, its events sent to the parent (``parent``, the
+    process id of the parent when it started the worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    parent = os.getppid()
+    _die_with_parent()
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
 
     def emit(kind, name, payload):
         if os.getppid() != parent:  # the parent is gone (killed): nobody to report to
@@ -215,7 +233,7 @@ def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle) -> 
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
         preload_kernels(settings.interior_point)  # once here, not once per worker
     events = ctx.Queue()
-    procs = {name: ctx.Process(target=_worker, args=(name, problem, settings, plan[name], events), daemon=True) for name in todo}
+    procs = {name: ctx.Process(target=_worker, args=(name, problem, settings, plan[name], events, os.getpid()), daemon=True) for name in todo}
     for proc in procs.values():
         proc.start()
     pending = set(todo)
