@@ -1,6 +1,6 @@
 """What a run writes and says (issue 12, files and conventions): units in summary.json
 and lines.csv, result.vtu's beta_before and field data, the output folder that holds
-another scenario's results.
+another scenario's results, progress on stderr.
 
 Mutations checked (each made in ``src/``, seen to make the named tests fail, undone):
 
@@ -23,6 +23,14 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_another_name_and_an_interrupted_run_are_named; a JSON error not caught:
   test_an_unreadable_summary_is_not_replaced; ``_flatten`` not descending into lists of
   tables, ``differing_keys`` ignoring keys on one side only: test_differing_keys.
+- ``cli._run``: the ``->`` line back on stdout, ``progress.Progress`` log lines on stdout,
+  the live line without the ``isatty`` test: test_stdout_is_the_result_line_and_progress_goes_to_stderr;
+  ``sys.stdout.isatty`` for ``sys.stderr.isatty``: test_on_a_terminal_one_line_is_redrawn_on_stderr;
+  ``progress.close`` not called: the same test (cursor and line left).
+- ``progress``: stages counted from 0: test_stdout_is_the_result_line_and_progress_goes_to_stderr;
+  ``stage_counts`` all ``len(q_path)``: test_stage_counts_follow_each_starts_path; the
+  other starts left out of the live line, ``transient=False``, ``no_wrap=False``:
+  test_the_live_line.
 - ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
   test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
 """
@@ -274,3 +282,91 @@ def test_differing_keys():
     assert differing_keys(a, a) == []
     b = {"name": "x", "mesh": {"size": 5.0}, "obstacles": [{"gap": 0.0}], "v": [0.0, 2.0]}
     assert differing_keys(a, b) == ["mesh.nx", "mesh.size", "obstacles[1].gap", "v"]
+
+
+# ---------------------------------------------------------------- progress on stderr
+
+FOUR = ["--set", 'solver.starts=["continuation","direct","convex","homotopy"]']
+
+
+def test_stdout_is_the_result_line_and_progress_goes_to_stderr(tmp_path, capsys):
+    code = main(["run", str(write_tiny(tmp_path)), "--out", str(tmp_path / "out"), "--progress", *FOUR])
+    captured = capsys.readouterr()
+    assert code == 0
+    assert captured.out.count("\n") == 1 and captured.out.startswith("percussion: tiny-bar: J = ")
+    lines = captured.err.splitlines()
+    assert lines[0] == f"percussion: tiny-bar -> {tmp_path / 'out'}/"
+    logs = [line for line in lines[1:] if line.startswith("percussion: [")]
+    assert len(logs) == len(json.loads((tmp_path / "out" / "summary.json").read_text())["history"])
+    for start, stages in (("continuation", "2"), ("direct", "1"), ("convex", "2"), ("homotopy", "1")):
+        assert any(line.startswith(f"percussion: [{start}] stage 1/{stages} q=") for line in logs), start
+    assert any(line.startswith("percussion: [continuation] stage 2/2 q=1.01") for line in logs)
+    assert all(" J=" in line and " KKT=" in line and " t=" in line for line in logs)
+    # no progress when stderr is not a terminal, none with --quiet
+    for extra in ([], ["--quiet"]):
+        assert main(["run", str(write_tiny(tmp_path)), "--out", str(tmp_path / "q"), "--force", *extra]) == 0
+        captured = capsys.readouterr()
+        assert captured.out.count("\n") == 1 and "percussion: [" not in captured.err and "\x1b[" not in captured.err
+        assert ("-> " in captured.err) == (not extra)
+
+
+def test_stage_counts_follow_each_starts_path():
+    from percussion.progress import stage_counts
+
+    assert stage_counts([2.0, 1.5, 1.2, 1.01]) == {"continuation": 4, "direct": 1, "convex": 2, "homotopy": 1}
+
+
+def test_the_live_line(monkeypatch):
+    """The live line through rich on a string stream taken for a terminal (200 columns):
+    the latest start in full, the others' stages, removed at the end; cut with an
+    ellipsis on a narrow terminal, never wrapped."""
+    import io
+
+    from percussion.progress import Progress, live_line
+
+    rec = {"start": "continuation", "stage": 1, "q": 1.5, "iteration": 3, "objective": 3.9425e9, "kkt": 1.3e-3}
+    other = {"start": "direct", "stage": 0, "q": 1.01, "iteration": 9, "objective": 3.9e9, "kkt": 1e-6}
+    counts = {"continuation": 6, "direct": 1}
+    line = live_line(rec, {"direct": other, "continuation": rec}, counts, 12.34)
+    assert line == "  12.3 s  continuation stage 2/6 q=1.5 it 3  J=3.942500e+09  KKT=1.3e-03  |  direct 1/1"
+    assert live_line(dict(rec, start="restart"), {}, counts, 0.0).startswith("   0.0 s  restart stage 2 q=1.5")
+    for columns, shown in (("200", "direct 1/1"), ("60", "…")):
+        monkeypatch.setenv("COLUMNS", columns)
+        stream = io.StringIO()
+        progress = Progress([2.0, 1.5, 1.01], "live", stream=stream)
+        for r in (other, rec):
+            progress(dict(r, relative_change=None, conic_iterations=1, time_s=0.1))
+        progress.close()
+        text = stream.getvalue()
+        assert "continuation stage 2/3 q=1.5 it 3" in text and shown in text
+        assert text.count("\n") == 1  # one line, redrawn
+        assert text.endswith("\x1b[2K")  # and erased: the result line takes its place
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pseudo-terminal")
+def test_on_a_terminal_one_line_is_redrawn_on_stderr(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    master, slave = os.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "percussion.cli", "run", str(write_tiny(tmp_path)), "--out",
+                             str(tmp_path / "out"), *FOUR], stdout=subprocess.PIPE, stderr=slave, stdin=slave)
+    os.close(slave)
+    err = b""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # the other end closed
+            break
+        if not chunk:
+            break
+        err += chunk
+    out = proc.stdout.read().decode()
+    assert proc.wait(timeout=60) == 0
+    os.close(master)
+    text = err.decode()
+    assert out.count("\n") == 1 and out.startswith("percussion: tiny-bar: J = ")
+    assert text.count("\r\x1b[2K") > 10 and "stage 1/1 q=1.01" in text and " KKT=" in text
+    assert "percussion: [" not in text  # no log lines
+    assert text.endswith("\x1b[?25h\r\x1b[1A\x1b[2K")  # the cursor back, the line erased

@@ -1,5 +1,8 @@
 """Command line: ``percussion run | scenarios | show``.
 
+stdout carries only the result line of a run (and the output of ``scenarios``, ``show``);
+progress (``percussion.progress``), warnings and errors go to stderr.
+
 Exit codes: 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
 3 solved but not converged (results written, marked ``converged: false``);
 4 the solver broke down (no result written; the last checkpoint is kept);
@@ -63,39 +66,31 @@ def _parser() -> argparse.ArgumentParser:
         help="replace the results of another scenario in DIR (refused otherwise: exit 2 naming the differing keys)",
     )
     run.add_argument(
-        "--quiet", action="store_true", help="print only the final line (the default when stdout is not a terminal)"
+        "--quiet", action="store_true",
+        help="no progress: only the result line (stdout), warnings and errors (stderr)",
     )
-    run.add_argument("--progress", action="store_true", help="print every outer iteration even when not on a terminal")
+    run.add_argument(
+        "--progress", action="store_true",
+        help="a log line per outer iteration on stderr (default: one updating line when stderr is a terminal, "
+        "nothing otherwise)",
+    )
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
     return p
 
 
-def _progress(quiet: bool):
-    if quiet:
+def _progress(args, q_path):
+    """The progress display (``percussion.progress``), all on stderr: none with
+    ``--quiet``; log lines with ``--progress``; else one live line when stderr is a
+    terminal, nothing when it is not."""
+    from .progress import Progress
+
+    if args.quiet:
         return None
-    from .solver.damage import DamageStatus
-    from .solver.interior_point import IPMStatus
-    from .solver.velocity import VelocityRoute
-
-    def show(rec: dict) -> None:
-        change = rec["relative_change"]
-        change = "      -  " if change is None else f"{change:9.2e}"
-        route = rec["velocity_route"]
-        flags = [] if route in (VelocityRoute.INTERIOR_POINT, VelocityRoute.CLARABEL) else [route]
-        if rec["velocity_status"] == IPMStatus.ALMOST_SOLVED:
-            flags.append("almost solved")
-        if rec["damage_status"] == DamageStatus.LIMIT:
-            flags.append("damage step at its limit")
-        print(
-            f"  {rec['start']:>12s}  q={rec['q']:<5g} it {rec['iteration']:3d}  "
-            f"J={rec['objective']:.6e}  dJ/J={change}  kkt={rec['kkt']:.1e}  "
-            f"conic it {rec['conic_iterations']:3d}  t={rec['time_s']:6.1f}s" + (f"  [{', '.join(flags)}]" if flags else ""),
-            flush=True,
-        )
-
-    return show
+    if args.progress:
+        return Progress(q_path, "log")
+    return Progress(q_path, "live") if sys.stderr.isatty() else None
 
 
 def _run(args) -> int:
@@ -112,16 +107,21 @@ def _run(args) -> int:
     own_restart = args.restart is not None and Path(args.restart).resolve() == checkpoint.resolve()
     check_output_folder(out, to_dict(scenario), force=args.force or own_restart)
     if not args.quiet:
-        print(f"percussion: {scenario.name} -> {out}/", flush=True)
+        print(f"percussion: {scenario.name} -> {out}/", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
+    progress = _progress(args, scenario.solver.q_path)
     try:
-        result = api.solve(
-            scenario,
-            restart=args.restart,
-            checkpoint=checkpoint,
-            progress=_progress(args.quiet or not (args.progress or sys.stdout.isatty())),
-            on_start=lambda: clear_outputs(out),
-        )
+        try:
+            result = api.solve(
+                scenario,
+                restart=args.restart,
+                checkpoint=checkpoint,
+                progress=progress,
+                on_start=lambda: clear_outputs(out),
+            )
+        finally:  # the live line goes before anything else is printed
+            if progress is not None:
+                progress.close()
     except SolverFailure as exc:
         print(f"percussion: solver failure: {exc}", file=sys.stderr)
         if checkpoint.exists():
