@@ -1,6 +1,6 @@
 """What a run writes and says (issue 12, files and conventions): units in summary.json
 and lines.csv, result.vtu's beta_before and field data, the output folder that holds
-another scenario's results, progress on stderr.
+another scenario's results, progress on stderr, the pictures.
 
 Mutations checked (each made in ``src/``, seen to make the named tests fail, undone):
 
@@ -31,6 +31,16 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   ``stage_counts`` all ``len(q_path)``: test_stage_counts_follow_each_starts_path; the
   other starts left out of the live line, ``transient=False``, ``no_wrap=False``:
   test_the_live_line.
+- ``output.plots``: the obstacle strip on the body's side, ``_outward`` always ``+n``,
+  every load taken for a push, ``_bounds`` without the decorations:
+  test_conditions_are_drawn_outside_the_body; ``report.write_outputs`` not passing the
+  conditions to ``plot_divergence``: test_every_picture_of_a_run_draws_its_conditions;
+  the ``quiverkey`` call removed, ``reference_speed`` trying 1, 2, 5 in that order:
+  test_velocity_picture_has_a_scale_key; ``_clean`` off, ``DEBRIS_CELLS = 1``, the
+  deforms range off: test_fragment_legend_rounds_noise_and_leaves_out_debris; the
+  symmetric-log branch off: test_divergence_scale_shows_the_opening_cracks; every line
+  solid and 1.2 wide: test_coinciding_lines_both_show; ``_fit_title`` never wrapping:
+  test_long_titles_go_on_two_lines.
 - ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
   test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
 """
@@ -42,7 +52,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
+from test_cli import TINY as CLI_TINY
 
 from percussion.cli import main
 from percussion.mesh import rectangle
@@ -50,28 +60,15 @@ from percussion.output.units import UNITS, unit_of
 from percussion.output.vtu import read_field_data, read_vtu, write_vtu
 from percussion.post.regime import classify
 
-# the tiny bar of test_cli with a downward blow on the middle of its upper face
+# the tiny bar of test_cli with a downward blow on the middle of its upper face, one start
 BLOW = (1800.0, 2200.0, -2.0)  # x0, x1 (mm), py (N s/mm^2)
-TINY = f"""
-name = "tiny-bar"
-[geometry]
-kind = "rectangle"
-length = 4000.0
-height = 200.0
-[mesh]
-nx = 20
-ny = 2
-{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}
+TINY = CLI_TINY.replace("[before]", f"""
 [[percussions]]
 segment = [[{BLOW[0]}, 200.0], [{BLOW[1]}, 200.0]]
 impulse = [0.0, {BLOW[2]}]
 
-[before]
-velocity = [0.0, -1562.5]
-[solver]
-q_path = [2.0, 1.01]
-starts = ["direct"]
-"""
+[before]""") + 'starts = ["direct"]\n'
+assert TINY.count("[[percussions]]") == 1 and TINY.endswith('q_path = [2.0, 1.01]\nstarts = ["direct"]\n')
 
 
 def write_tiny(folder, text=TINY):
@@ -370,3 +367,153 @@ def test_on_a_terminal_one_line_is_redrawn_on_stderr(tmp_path):
     assert text.count("\r\x1b[2K") > 10 and "stage 1/1 q=1.01" in text and " KKT=" in text
     assert "percussion: [" not in text  # no log lines
     assert text.endswith("\x1b[?25h\r\x1b[1A\x1b[2K")  # the cursor back, the line erased
+
+
+# ---------------------------------------------------------------- pictures
+
+
+def test_conditions_are_drawn_outside_the_body():
+    """Obstacle strips on the obstacle's side, clamp strips outside the body, load arrows
+    from outside onto the loaded face (a push) or away from it (a pull); the plot's
+    limits take them in."""
+    from percussion.output.plots import Conditions, _bounds, _decorations
+
+    bar = rectangle(400.0, 40.0, 20, 4)
+    conditions = Conditions(
+        obstacles=((np.array([[0.0, 0.0], [100.0, 0.0]]), np.array([0.0, 1.0])),),
+        clamped=(np.array([[400.0, 0.0], [400.0, 40.0]]),),
+        loads=((np.array([[150.0, 40.0], [250.0, 40.0]]), np.array([0.0, -3.0])),
+               (np.array([[0.0, 0.0], [0.0, 40.0]]), np.array([-1.0, 0.0]))),
+    )
+    items = _decorations(bar, conditions)
+    assert [kind for kind, _, _ in items] == ["obstacle", "clamp", "load", "load"]
+    obstacle, clamp, push, pull = (points for _, points, _ in items)
+    assert obstacle[:, 1].min() == pytest.approx(-4.0) and obstacle[:, 1].max() == 0.0  # below the floor
+    assert clamp[:, 0].min() == 400.0 and clamp[:, 0].max() == pytest.approx(404.0)  # right of the end face
+    tails, tips = push[:, 0], push[:, 1]
+    assert np.all(tails[:, 1] > 40.0) and np.allclose(tips[:, 1], 40.0) and np.all(tips[:, 0] > 150.0)
+    assert np.allclose(pull[:, 0, 0], 0.0) and np.all(pull[:, 1, 0] < 0.0)  # pulled out to the left
+    lo, hi = _bounds(bar, conditions)
+    assert lo[1] == pytest.approx(-4.0) and hi[0] == pytest.approx(404.0) and hi[1] > 40.0 and lo[0] < 0.0
+
+
+def test_every_picture_of_a_run_draws_its_conditions(monkeypatch, tmp_path):
+    """write_outputs hands each body picture the scenario's conditions."""
+    from percussion.output import plots, report
+
+    seen = {}
+
+    def spy(name, real):
+        def wrapper(*args, **kwargs):
+            seen[name] = kwargs.get("conditions")
+            return real(*args, **kwargs)
+        return wrapper
+
+    for name in ("plot_damage", "plot_velocity", "plot_divergence", "plot_fragments"):
+        monkeypatch.setattr(report, name, spy(name, getattr(plots, name)))
+    from percussion import load, solve
+
+    r = solve(load(write_tiny(tmp_path)))
+    report.write_outputs(r, tmp_path / "out")
+    assert set(seen) == {"plot_damage", "plot_velocity", "plot_divergence", "plot_fragments"}
+    for conditions in seen.values():
+        assert len(conditions.obstacles) == 3 and len(conditions.loads) == 1
+
+
+def test_velocity_picture_has_a_scale_key(monkeypatch, tmp_path):
+    from matplotlib.axes import Axes
+
+    from percussion.output.plots import plot_velocity, reference_speed
+
+    assert [reference_speed(v) for v in (12500.0, 17300.0, 25000.0, 999.0, 0.3, 0.0)] == [
+        10000.0, 10000.0, 20000.0, 500.0, 0.2, 0.0]
+    keys = []
+    real = Axes.quiverkey
+    monkeypatch.setattr(Axes, "quiverkey", lambda self, *a, **k: keys.append(k) or real(self, *a, **k))
+    bar = rectangle(4000.0, 200.0, 40, 4)
+    U = np.column_stack([np.zeros(bar.n_nodes), np.full(bar.n_nodes, -12500.0)])
+    plot_velocity(tmp_path / "v.png", bar, U, "v")
+    assert len(keys) == 1 and keys[0]["U"] == 10000.0 and keys[0]["label"] == "scale: 10 m/s"
+
+
+def test_fragment_legend_rounds_noise_and_leaves_out_debris(tmp_path):
+    from matplotlib.image import imread
+
+    from percussion.output.plots import DEBRIS_CELLS, piece_labels, plot_fragments
+
+    pieces = [
+        {"id": 0, "velocity": [-9.41e-17, 12500.0], "angular_velocity": 1.08e-9, "motion": "rebounds"},
+        {"id": 1, "velocity": [-111.0, -5890.0], "angular_velocity": -27.1, "motion": "falls", "rotates": True},
+        {"id": 2, "velocity": [0.0, -16800.0], "angular_velocity": 0.0, "motion": "deforms",
+         "normal_velocity_range": [-18800.0, -15300.0]},
+    ]
+    assert piece_labels(pieces, 12500.0, 200.0) == [
+        "0: v = (0, 12.5) m/s, ω = 0 rad/s, rebounds",
+        "1: v = (-0.111, -5.89) m/s, ω = -27.1 rad/s, falls, rotates",
+        "2: deforms, U+·n from -18.8 to -15.3 m/s",
+    ]
+    # a bar in three: two pieces of 40 cells and a 4-cell one between broken columns
+    bar = rectangle(400.0, 40.0, 40, 4)
+    column = np.floor(bar.cell_centroids[:, 0] / 10.0).astype(int)
+    fid = np.where(column < 10, 0, np.where(column >= 30, 1, -1))
+    fid[(column == 20) & (bar.cell_centroids[:, 1] < 40.0)] = 2
+    assert np.count_nonzero(fid == 2) == 4 < DEBRIS_CELLS
+    dicts = [{"id": i, "n_cells": int(np.count_nonzero(fid == i)), "area": 100.0 * np.count_nonzero(fid == i),
+              "centroid": list(bar.cell_centroids[fid == i].mean(axis=0)), "velocity": [0.0, v],
+              "angular_velocity": w, "motion": "moves"}
+             for i, v, w in ((0, 1000.0, 0.0), (1, -1000.0, 0.0), (2, 5000.0, 492.0))]
+    legends = []
+    from matplotlib.figure import Figure
+
+    real = Figure.legend
+
+    def grab(self, *args, **kwargs):
+        legends.append([h.get_label() for h in kwargs["handles"]])
+        return real(self, *args, **kwargs)
+
+    import percussion.output.plots as plots
+
+    try:
+        Figure.legend = grab
+        path = plots.plot_fragments(tmp_path / "f.png", bar, fid, dicts, "pieces")
+    finally:
+        Figure.legend = real
+    (labels,) = legends
+    assert labels[:2] == ["0: v = (0, 1) m/s, ω = 0 rad/s, moves", "1: v = (0, -1) m/s, ω = 0 rad/s, moves"]
+    assert labels[2] == f"1 piece(s) of fewer than {DEBRIS_CELLS} cells: mesh-scale debris, no velocity shown"
+    assert labels[3].startswith("broken") and not any("492" in label for label in labels)
+    assert imread(path).shape[1] == 1800
+
+
+def test_divergence_scale_shows_the_opening_cracks():
+    from percussion.output.plots import divergence_scale
+
+    div = np.array([0.0, 0.0, 2.0, 30.0, 4000.0])  # one bright cell, cracks at 2-30 x the threshold
+    norm, label, ticks = divergence_scale(div, opening=1.0)
+    assert norm(30.0) > 0.4 and norm(2.0) > 0.1  # linear would give 0.0075 and 0.0005
+    assert norm(0.0) == 0.0 and norm(4000.0) == pytest.approx(1.0)
+    assert ticks == [0.0, 1.0, 10.0, 100.0, 1000.0] and "log scale above 1" in label
+    norm, label, ticks = divergence_scale(np.array([0.0, 5.0]), opening=1.0)  # nothing far above: linear
+    assert ticks is None and norm(2.5) == pytest.approx(0.5) and label == "div U+ (1/s)"
+
+
+def test_coinciding_lines_both_show(tmp_path):
+    """Two lines with the same values (a symmetric ring's two halves): both colours are
+    in the picture."""
+    from matplotlib.image import imread
+
+    from percussion.output.plots import plot_lines
+
+    x = np.linspace(0.0, 100.0, 50)
+    same = np.stack([np.column_stack([x, -x])] * 2)
+    img = imread(plot_lines(tmp_path / "l.png", x, same, [10.0, 30.0], "lines"))[..., :3]
+    blue, orange = np.array([0.12, 0.47, 0.71]), np.array([1.0, 0.5, 0.05])  # tab:blue, tab:orange
+    for colour in (blue, orange):
+        assert np.count_nonzero(np.abs(img - colour).max(axis=2) < 0.08) > 500
+
+
+def test_long_titles_go_on_two_lines():
+    from percussion.output.plots import _fit_title
+
+    long = "div U+ (opening fractures > 0) — annular-disk, |U-| = 25 m/s, fragmented, 13 piece(s)"
+    assert _fit_title(long, 7.5) == long.replace(" — ", "\n") and _fit_title(long, 12.0) == long

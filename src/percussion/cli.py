@@ -27,9 +27,11 @@ Solve one collision and write its results to DIR (default results/<name>/):
                     fragment_id (cells); field data: scenario, J, impact_speed, impulse,
                     kkt_residual, n_fragments, converged
   damage.png        β+ (1 = sound, 0 = broken)
-  velocity.png      |U+| and arrows
-  divergence.png    div U+ (opening fractures show as div U+ > 0)
-  fragments.png     cells coloured by piece, each piece's velocity as an arrow
+  velocity.png      |U+| and arrows, a scale arrow
+  divergence.png    div U+ (opening fractures show as div U+ > 0; symmetric-log scale)
+  fragments.png     cells coloured by piece, each piece's velocity as an arrow (pieces
+                    of fewer than 9 cells: mesh-scale debris, no velocity)
+  (every picture of the body draws the obstacles, clamps and percussions)
   lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
   checkpoint.npz    solver state after every outer iteration (for --restart)
 DIR holding another scenario's results (summary.json's parameters differ) is refused

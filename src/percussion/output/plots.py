@@ -3,10 +3,18 @@
 Axes are in mm with equal aspect. Bodies much wider than tall (the 4000 × 200 mm bar)
 get a 12-inch-wide figure whose height follows the body, with a horizontal colour bar
 below the plot so that it does not squash it; compact bodies get a vertical colour bar.
+
+Every picture of the body draws its boundary conditions (:class:`Conditions`): each
+obstacle as its face (dark line) with a hatched strip on the obstacle's side, each
+clamped segment as a black line with a cross-hatched strip outside the body, each
+loaded segment as red arrows in the direction of the impulse, with its size
+(N s/mm²). The strips are a tenth of the body's smaller side deep; the plot's limits
+take them in.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,16 +22,31 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib import colormaps
 from matplotlib.collections import PolyCollection
+from matplotlib.colors import Normalize, SymLogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
+from matplotlib.patches import Patch, Polygon
 from matplotlib.tri import Triangulation
 from scipy.spatial import cKDTree
 
 from ..mesh import QuadMesh
 from .files import atomic_path
 
-__all__ = ["DAMAGE_LABEL", "plot_cells", "plot_damage", "plot_fragments", "plot_lines", "plot_nodal", "plot_velocity"]
+__all__ = [
+    "DAMAGE_LABEL",
+    "Conditions",
+    "DEBRIS_CELLS",
+    "plot_cells",
+    "plot_damage",
+    "plot_divergence",
+    "divergence_scale",
+    "plot_fragments",
+    "plot_lines",
+    "plot_nodal",
+    "plot_velocity",
+    "piece_labels",
+    "reference_speed",
+]
 
 DPI = 150
 DAMAGE_LABEL = "β+ (1 = sound, 0 = broken)"
@@ -37,11 +60,117 @@ def _extent(mesh: QuadMesh) -> tuple[float, float]:
     return float(hi[0] - lo[0]), float(hi[1] - lo[1])
 
 
-def _figure(mesh: QuadMesh, title: str) -> tuple[Figure, Axes, bool]:
-    """A figure sized to the body, its axes (mm, equal aspect, fitted to the body)
-    and whether the body is wide."""
-    lo, hi = mesh.bounding_box
+@dataclass(frozen=True)
+class Conditions:
+    """The boundary conditions drawn on every picture: ``obstacles`` ``((segment,
+    normal), ...)`` (normal toward the body), ``clamped`` ``(segment, ...)``, ``loads``
+    ``((segment, impulse), ...)`` (impulse in N s/mm²)."""
+
+    obstacles: tuple = ()
+    clamped: tuple = ()
+    loads: tuple = ()
+
+    @classmethod
+    def of(cls, scenario) -> "Conditions":
+        """The conditions of a :class:`~percussion.scenario.Scenario`."""
+        return cls(
+            obstacles=tuple((np.asarray(o.segment, float), np.asarray(o.normal, float)) for o in scenario.obstacles),
+            clamped=tuple(np.asarray(c.segment, float) for c in scenario.clamped),
+            loads=tuple((np.asarray(p.segment, float), np.asarray(p.impulse, float)) for p in scenario.percussions),
+        )
+
+
+_NO_CONDITIONS = Conditions()
+_STRIP = 0.1  # depth of the obstacle and clamp strips, times the body's smaller side
+_LOAD_ARROW = 0.35  # length of the load arrows, times the body's smaller side
+
+
+def _outward(mesh: QuadMesh, segment: np.ndarray) -> np.ndarray:
+    """The unit normal of ``segment`` pointing away from the body (from the nearest cell
+    centroid to the segment's midpoint)."""
+    a, b = segment
+    t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-300)
+    n = np.array([-t[1], t[0]])
+    mid = 0.5 * (a + b)
+    _, cell = cKDTree(mesh.cell_centroids).query(mid)
+    return n if float((mid - mesh.cell_centroids[cell]) @ n) >= 0 else -n
+
+
+def _decorations(mesh: QuadMesh, conditions: Conditions) -> list:
+    """What :func:`_draw_conditions` draws, as ``(kind, points, extra)``: hatched strips
+    (obstacles, clamps) and load arrows ``(tail, head)``."""
     lx, ly = _extent(mesh)
+    depth = _STRIP * min(lx, ly)
+    items = []
+    for segment, normal in conditions.obstacles:
+        n = normal / np.linalg.norm(normal)
+        a, b = segment
+        items.append(("obstacle", np.array([a, b, b - depth * n, a - depth * n]), segment))
+    for segment in conditions.clamped:
+        n = _outward(mesh, segment)
+        a, b = segment
+        items.append(("clamp", np.array([a, b, b + depth * n, a + depth * n]), segment))
+    for segment, impulse in conditions.loads:
+        size = float(np.linalg.norm(impulse))
+        if size == 0:
+            continue
+        u = impulse / size
+        a, b = segment
+        length = _LOAD_ARROW * min(lx, ly)
+        count = int(np.clip(round(np.linalg.norm(b - a) / (0.4 * length)), 2, 9))
+        heads = a + np.linspace(0.1, 0.9, count)[:, None] * (b - a)
+        pushes = float(u @ _outward(mesh, segment)) < 0  # toward the body: arrows come from outside
+        tails = heads - length * u if pushes else heads
+        tips = heads if pushes else heads + length * u
+        items.append(("load", np.stack([tails, tips], axis=1), size))
+    return items
+
+
+def _bounds(mesh: QuadMesh, conditions: Conditions) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box of the body and its drawn conditions."""
+    lo, hi = (np.array(v, dtype=float) for v in mesh.bounding_box)
+    for _, points, _ in _decorations(mesh, conditions):
+        pts = points.reshape(-1, 2)
+        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+    return lo, hi
+
+
+def _draw_conditions(ax: Axes, mesh: QuadMesh, conditions: Conditions) -> list:
+    """Draw the obstacles, clamps and loads; return legend handles for those present."""
+    handles, seen = [], set()
+    for kind, points, extra in _decorations(mesh, conditions):
+        if kind == "obstacle":
+            ax.add_patch(Polygon(points, closed=True, facecolor="0.88", edgecolor="0.35", hatch="////",
+                                 linewidth=0.0, zorder=2))
+            ax.plot(extra[:, 0], extra[:, 1], color="0.15", linewidth=2.0, solid_capstyle="butt", zorder=5)
+            label = "obstacle (hatched side)"
+        elif kind == "clamp":
+            ax.add_patch(Polygon(points, closed=True, facecolor="white", edgecolor="black", hatch="xxx",
+                                 linewidth=0.0, zorder=2))
+            ax.plot(points[:2, 0], points[:2, 1], color="black", linewidth=2.5, solid_capstyle="butt", zorder=5)
+            label = "clamped (U+ = 0)"
+        else:
+            for tail, tip in points:
+                ax.annotate("", xy=tip, xytext=tail, zorder=6,
+                            arrowprops=dict(arrowstyle="-|>", color="crimson", linewidth=1.6, shrinkA=0, shrinkB=0))
+            label = f"percussion {extra:.4g} N s/mm²"
+        if label not in seen:
+            seen.add(label)
+            if kind == "obstacle":
+                handles.append(Patch(facecolor="0.88", edgecolor="0.35", hatch="////", label=label))
+            elif kind == "clamp":
+                handles.append(Patch(facecolor="white", edgecolor="black", hatch="xxx", label=label))
+            else:
+                handles.append(Line2D([], [], color="crimson", marker=">", linewidth=1.6, label=label))
+    return handles
+
+
+def _figure(mesh: QuadMesh, title: str, conditions: Conditions = _NO_CONDITIONS) -> tuple[Figure, Axes, bool, list]:
+    """A figure sized to the body and its drawn conditions, its axes (mm, equal aspect,
+    fitted to them, the conditions drawn), whether the body is wide and the legend
+    handles of the conditions."""
+    lo, hi = _bounds(mesh, conditions)
+    lx, ly = float(hi[0] - lo[0]), float(hi[1] - lo[1])
     aspect = lx / ly
     wide = aspect > _WIDE
     if wide:  # 12 in wide: about 11 in of plot, its height following the body, + labels and bar
@@ -57,16 +186,33 @@ def _figure(mesh: QuadMesh, title: str) -> tuple[Figure, Axes, bool]:
     ax.set_aspect("equal")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
-    ax.set_title(title)
-    return fig, ax, wide
+    ax.set_title(_fit_title(title, size[0]))
+    return fig, ax, wide, _draw_conditions(ax, mesh, conditions)
 
 
-def _colorbar(fig: Figure, ax: Axes, mappable, label: str, wide: bool) -> None:
+def _fit_title(title: str, width_in: float) -> str:
+    """``title`` on two lines (at its `` — ``) when it is too long for the figure's width
+    at 12 pt, so that it is never clipped."""
+    if len(title) * 12 * 0.55 / 72 > 0.92 * width_in and " — " in title:
+        return title.replace(" — ", "\n", 1)
+    return title
+
+
+def _colorbar(fig: Figure, ax: Axes, mappable, label: str, wide: bool):
     """Horizontal bar below wide bodies, vertical bar on the right of compact ones."""
     if wide:
-        fig.colorbar(mappable, ax=ax, location="bottom", label=label, aspect=60, fraction=0.08, pad=0.02)
-    else:
-        fig.colorbar(mappable, ax=ax, location="right", label=label, fraction=0.05)
+        return fig.colorbar(mappable, ax=ax, location="bottom", label=label, aspect=40, fraction=0.08, pad=0.02,
+                            shrink=0.6)
+    return fig.colorbar(mappable, ax=ax, location="right", label=label, fraction=0.05)
+
+
+def _conditions_legend(fig: Figure, ax: Axes, handles: list, wide: bool) -> None:
+    """A one-row legend of the drawn conditions in the figure's lower right corner (the
+    scale key of :func:`plot_velocity` takes the lower left one; a wide body's colour bar
+    is shortened to leave both free)."""
+    if handles:
+        fig.legend(handles=handles, loc="lower right", bbox_to_anchor=(1.0, 0.0), ncol=len(handles), fontsize=7,
+                   frameon=False, borderaxespad=0.3, handlelength=1.6, columnspacing=1.2)
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
@@ -93,14 +239,16 @@ def _triangulation(mesh: QuadMesh) -> Triangulation:
 
 
 def _nodal_axes(
-    mesh: QuadMesh, values: np.ndarray, title: str, label: str, cmap: str, vmin: float | None, vmax: float | None
-) -> tuple[Figure, Axes]:
-    """Figure with a Gouraud-shaded nodal field and its colour bar."""
+    mesh: QuadMesh, values: np.ndarray, title: str, label: str, cmap: str, vmin: float | None, vmax: float | None,
+    conditions: Conditions = _NO_CONDITIONS,
+) -> tuple[Figure, Axes, bool]:
+    """Figure with a Gouraud-shaded nodal field, its colour bar and the conditions."""
     values = _check(values, mesh.n_nodes, "nodal")
-    fig, ax, wide = _figure(mesh, title)
+    fig, ax, wide, handles = _figure(mesh, title, conditions)
     m = ax.tripcolor(_triangulation(mesh), values, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
     _colorbar(fig, ax, m, label, wide)
-    return fig, ax
+    _conditions_legend(fig, ax, handles, wide)
+    return fig, ax, wide
 
 
 def plot_nodal(
@@ -112,9 +260,10 @@ def plot_nodal(
     cmap: str = "viridis",
     vmin: float | None = None,
     vmax: float | None = None,
+    conditions: Conditions = _NO_CONDITIONS,
 ) -> Path:
     """Nodal (Q1) scalar field, Gouraud-shaded on the quads split into triangles."""
-    fig, _ = _nodal_axes(mesh, values, title, label, cmap, vmin, vmax)
+    fig, _, _ = _nodal_axes(mesh, values, title, label, cmap, vmin, vmax, conditions)
     return _save(fig, path)
 
 
@@ -127,20 +276,62 @@ def plot_cells(
     cmap: str = "viridis",
     vmin: float | None = None,
     vmax: float | None = None,
+    conditions: Conditions = _NO_CONDITIONS,
+    norm: Normalize | None = None,
+    ticks=None,
 ) -> Path:
-    """Cell (P0) scalar field: one flat colour per quad."""
+    """Cell (P0) scalar field: one flat colour per quad (``norm`` replaces ``vmin, vmax``;
+    ``ticks`` those of the colour bar)."""
     values = _check(values, mesh.n_cells, "cell")
-    fig, ax, wide = _figure(mesh, title)
-    quads = PolyCollection(mesh.nodes[mesh.cells], array=values, cmap=cmap, edgecolors="face", linewidths=0.2)
-    quads.set_clim(vmin, vmax)
+    fig, ax, wide, handles = _figure(mesh, title, conditions)
+    quads = PolyCollection(mesh.nodes[mesh.cells], array=values, cmap=cmap, edgecolors="face", linewidths=0.2,
+                           norm=norm)
+    if norm is None:
+        quads.set_clim(vmin, vmax)
     ax.add_collection(quads)
-    _colorbar(fig, ax, quads, label, wide)
+    bar = _colorbar(fig, ax, quads, label, wide)
+    if ticks is not None:
+        bar.set_ticks(ticks, labels=[f"{t:.3g}" for t in ticks])
+    _conditions_legend(fig, ax, handles, wide)
     return _save(fig, path)
 
 
-def plot_damage(path: str | Path, mesh: QuadMesh, beta: np.ndarray, title: str) -> Path:
+def divergence_scale(div: np.ndarray, opening: float):
+    """``(norm, colour-bar label, ticks)`` of :func:`plot_divergence`: symmetric-log,
+    linear below ``opening``, when the largest ``|div|`` is above ten times it; linear
+    otherwise (ticks None: matplotlib's)."""
+    top = float(np.abs(div).max(initial=0.0))
+    low = min(0.0, float(np.min(div, initial=0.0)))
+    if opening > 0 and top > 10 * opening:
+        norm = SymLogNorm(linthresh=opening, linscale=0.3, vmin=low, vmax=top, base=10)
+        label = f"div U+ (1/s); log scale above {opening:.3g} = 0.01 V/h (opening)"
+        decades = 10.0 ** np.arange(np.ceil(np.log10(opening)), np.floor(np.log10(top)) + 1)
+        return norm, label, [0.0, opening, *decades[decades > 2 * opening]]
+    return Normalize(vmin=low, vmax=max(top, opening, 1e-300)), "div U+ (1/s)", None
+
+
+def plot_divergence(
+    path: str | Path,
+    mesh: QuadMesh,
+    div: np.ndarray,
+    title: str,
+    opening: float,
+    conditions: Conditions = _NO_CONDITIONS,
+) -> Path:
+    """``div U+`` per cell on a symmetric-log scale, linear below ``opening`` (1/s: the
+    regime's opening threshold, ``0.01 V / h̄``), so that the opening cracks, orders of
+    magnitude below the brightest cell, still show; a plain linear scale when every
+    value is below ``opening``."""
+    div = _check(div, mesh.n_cells, "cell")
+    norm, label, ticks = divergence_scale(div, opening)
+    return plot_cells(path, mesh, div, title, label, cmap="magma", conditions=conditions, norm=norm, ticks=ticks)
+
+
+def plot_damage(path: str | Path, mesh: QuadMesh, beta: np.ndarray, title: str,
+                conditions: Conditions = _NO_CONDITIONS) -> Path:
     """Damage map: β+ on ``RdYlBu`` over [0, 1] (red = broken, blue = sound)."""
-    return plot_nodal(path, mesh, beta, title, DAMAGE_LABEL, cmap="RdYlBu", vmin=0.0, vmax=1.0)
+    return plot_nodal(path, mesh, beta, title, DAMAGE_LABEL, cmap="RdYlBu", vmin=0.0, vmax=1.0,
+                      conditions=conditions)
 
 
 def _arrow_cells(mesh: QuadMesh) -> tuple[np.ndarray, float]:
@@ -157,8 +348,21 @@ def _arrow_cells(mesh: QuadMesh) -> tuple[np.ndarray, float]:
     return np.unique(cell[dist <= s]), s
 
 
-def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str) -> Path:
-    """``|U|`` as a nodal colour map with a sparse set of velocity arrows on top.
+def reference_speed(top: float) -> float:
+    """A round speed (mm/s) for the scale key: 1, 2 or 5 × 10^k, at most ``top``."""
+    if top <= 0:
+        return 0.0
+    k = np.floor(np.log10(top))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10**k <= top * (1 + 1e-12):
+            return float(m * 10**k)
+    return float(10**k)
+
+
+def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
+                  conditions: Conditions = _NO_CONDITIONS) -> Path:
+    """``|U|`` as a nodal colour map with a sparse set of velocity arrows on top and a
+    scale key (a reference arrow of a round speed in m/s) above the plot.
 
     Arrows show the cell means of ``U`` at the centroids of a sparse set of cells; the
     longest is 0.9 of the arrow spacing.
@@ -167,22 +371,55 @@ def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str) -
     if U.shape != (mesh.n_nodes, 2):
         raise ValueError(f"U must have shape ({mesh.n_nodes}, 2), got {U.shape}")
     speed = np.linalg.norm(U, axis=1)
-    fig, ax = _nodal_axes(mesh, speed, title, "|U+| (mm/s)", "viridis", 0.0, None)
+    fig, ax, _ = _nodal_axes(mesh, speed, title, "|U+| (mm/s)", "viridis", 0.0, None, conditions)
     cells, s = _arrow_cells(mesh)
     x, u = mesh.cell_centroids[cells], U[mesh.cells[cells]].mean(axis=1)
     top = np.linalg.norm(u, axis=1).max(initial=0.0)
     if top > 0:
-        ax.quiver(x[:, 0], x[:, 1], u[:, 0], u[:, 1], angles="xy", scale_units="xy", scale=top / (0.9 * s),
-                  pivot="mid", units="dots", width=2.0, color="white", edgecolor="black", linewidth=0.4)
+        arrows = ax.quiver(x[:, 0], x[:, 1], u[:, 0], u[:, 1], angles="xy", scale_units="xy", scale=top / (0.9 * s),
+                           pivot="mid", units="dots", width=2.0, color="white", edgecolor="black", linewidth=0.4,
+                           zorder=4)
+        ref = reference_speed(top)
+        ax.quiverkey(arrows, X=0.06, Y=0.03, U=ref, label=f"scale: {ref / 1000.0:g} m/s", labelpos="E",
+                     coordinates="figure", color="black", labelsep=0.05, fontproperties={"size": 8})
     return _save(fig, path)
 
 
 _BROKEN = (0.78, 0.78, 0.78, 1.0)  # colour of the broken cells in plot_fragments
-_LEGEND_PIECES = 12  # pieces listed one by one in the legend of plot_fragments
+_DEBRIS = (0.45, 0.45, 0.45, 1.0)  # colour of the pieces too small to be listed
+_LEGEND_PIECES = 12  # pieces listed one by one in the legend of plot_fragments, at most
+DEBRIS_CELLS = 9  # pieces of fewer cells (smaller than 3 x 3 elements) are mesh-scale debris in the picture
+_NOISE = 1e-3  # velocity components below this fraction of the largest speed show as 0
 
 
 def _piece_colour(i: int):
     return colormaps["tab20"](i % 20)
+
+
+def _clean(value: float, scale: float) -> float:
+    """``value`` with float noise (below ``_NOISE × scale``) rounded to 0."""
+    return 0.0 if abs(value) < _NOISE * scale else float(value)
+
+
+def piece_labels(pieces: list[dict], v_scale: float, size: float) -> list[str]:
+    """The legend line of each listed piece: ``id: v = (vx, vy) m/s, ω = ... rad/s,
+    motion[, rotates]``, components below ``_NOISE × v_scale`` and angular velocities
+    below ``_NOISE × v_scale / size`` shown as 0; a piece that deforms: ``id: deforms,
+    U+·n from a to b m/s`` (its ``normal_velocity_range``, else ``|U+|`` over
+    ``speed_range``)."""
+    labels = []
+    for f in pieces:
+        vx, vy = (_clean(c, v_scale) / 1000.0 for c in f["velocity"])
+        omega = _clean(float(f["angular_velocity"]), v_scale / size)
+        motion = f.get("motion")
+        what = "" if motion is None else f", {motion}" + (", rotates" if f.get("rotates") else "")
+        label = f"{f['id']}: v = ({vx:.3g}, {vy:.3g}) m/s, ω = {omega:.3g} rad/s{what}"
+        spread = f.get("normal_velocity_range") or f.get("speed_range")
+        if motion == "deforms" and spread:  # not one velocity: the range over the piece
+            kind = "U+·n" if f.get("normal_velocity_range") else "|U+|"
+            label = f"{f['id']}: deforms, {kind} from {spread[0] / 1000.0:.3g} to {spread[1] / 1000.0:.3g} m/s"
+        labels.append(label)
+    return labels
 
 
 def plot_fragments(
@@ -191,60 +428,90 @@ def plot_fragments(
     fragment_id: np.ndarray,
     fragments: list[dict],
     title: str,
+    conditions: Conditions = _NO_CONDITIONS,
 ) -> Path:
-    """Cells coloured by fragment (broken cells grey), each fragment's mean velocity as an
-    arrow in its colour from its centroid (a dot; the fastest arrow ``0.4 ×`` the body's
-    smaller side long) and its id;
-    the legend lists the largest pieces: velocity (m/s), angular velocity and motion.
+    """Cells coloured by fragment (broken cells light grey), each listed fragment's mean
+    velocity as an arrow in its colour from the cell nearest its centroid (a dot; the
+    fastest arrow ``0.4 ×`` the body's smaller side long) with its id; a legend below the
+    plot: each listed piece's velocity (m/s), angular velocity and motion, the debris.
 
-    ``fragments``: the summary's fragment dicts (``id``, ``centroid``, ``velocity``,
-    ``angular_velocity``, optionally ``motion`` and ``rotates``), ids ``0..n-1``.
+    A piece that deforms (``motion``) gets no arrow: the legend gives the range of its
+    normal velocity (``normal_velocity_range``, else ``speed_range``).
+
+    Listed are the pieces of at least :data:`DEBRIS_CELLS` cells (the ``_LEGEND_PIECES``
+    largest); smaller ones are mesh-scale debris: drawn dark grey, counted in the legend,
+    given no arrow and no velocity (so are pieces past the largest ``_LEGEND_PIECES``). Components below
+    ``_NOISE`` times the largest listed speed (and angular velocities below ``_NOISE``
+    times that speed over the body's smaller side) show as 0.
+
+    ``fragments``: the summary's fragment dicts (``id``, ``n_cells``, ``area``, ``centroid``,
+    ``velocity``, ``angular_velocity``, optionally ``motion`` and ``rotates``), ids ``0..n-1``.
     """
     fragment_id = np.asarray(fragment_id)
     if fragment_id.shape != (mesh.n_cells,):
         raise ValueError(f"fragment_id must have shape ({mesh.n_cells},), got {fragment_id.shape}")
-    fig, ax, wide = _figure(mesh, title)
-    colours = np.array([_BROKEN if i < 0 else _piece_colour(int(i)) for i in fragment_id])
+    cells_of = {int(f["id"]): int(np.count_nonzero(fragment_id == int(f["id"]))) for f in fragments}
+    by_size = sorted(fragments, key=lambda f: -cells_of[int(f["id"])])
+    small = [f for f in by_size if cells_of[int(f["id"])] < DEBRIS_CELLS]
+    listed = [f for f in by_size if cells_of[int(f["id"])] >= DEBRIS_CELLS][:_LEGEND_PIECES]
+    listed_ids = {int(f["id"]) for f in listed}
+    debris = [f for f in fragments if int(f["id"]) not in listed_ids]
+    fig, ax, wide, condition_handles = _figure(mesh, title, conditions)
+    colours = np.array([_BROKEN if i < 0 else (_piece_colour(int(i)) if int(i) in listed_ids else _DEBRIS)
+                        for i in fragment_id])
     ax.add_collection(PolyCollection(mesh.nodes[mesh.cells], facecolors=colours, edgecolors="face", linewidths=0.2))
     lx, ly = _extent(mesh)
-    if fragments:
-        xc = np.array([f["centroid"] for f in fragments], dtype=float)
-        v = np.array([f["velocity"] for f in fragments], dtype=float)
-        top = np.linalg.norm(v, axis=1).max(initial=0.0)
-        if top > 0:  # each piece's arrow in its own colour, outlined, from its centroid
+    listed = sorted(listed, key=lambda f: int(f["id"]))
+    v_scale = max((float(np.linalg.norm(f["velocity"])) for f in listed), default=0.0)
+    if listed:
+        centroids = mesh.cell_centroids
+        anchors = []
+        for f in listed:  # the piece's cell nearest its centroid: inside the piece (a ring's centroid is not)
+            cells = np.flatnonzero(fragment_id == int(f["id"]))
+            c = np.asarray(f["centroid"], dtype=float)
+            anchors.append(centroids[cells[np.argmin(np.linalg.norm(centroids[cells] - c, axis=1))]] if cells.size
+                           else c)
+        xc = np.array(anchors)
+        v = np.array([[0.0, 0.0] if f.get("motion") == "deforms" else [_clean(c, v_scale) for c in f["velocity"]]
+                      for f in listed], dtype=float)
+        if v_scale > 0:  # each piece's arrow in its own colour, outlined
             ax.quiver(xc[:, 0], xc[:, 1], v[:, 0], v[:, 1], angles="xy", scale_units="xy",
-                      scale=top / (0.4 * min(lx, ly)), units="dots", width=3.0, zorder=3,
-                      color=[_piece_colour(int(f["id"])) for f in fragments], edgecolor="black", linewidth=0.8)
-            ax.plot(xc[:, 0], xc[:, 1], "k.", markersize=3, zorder=4)
-        if len(fragments) <= 40:
-            for f, x in zip(fragments, xc):
-                ax.annotate(str(f["id"]), x, textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=4)
-    handles = []
-    for f in fragments[:_LEGEND_PIECES]:
-        vx, vy = (c / 1000.0 for c in f["velocity"])
-        motion = f.get("motion")
-        what = "" if motion is None else f", {motion}" + (", rotates" if f.get("rotates") else "")
-        label = f"{f['id']}: v = ({vx:.3g}, {vy:.3g}) m/s, ω = {f['angular_velocity']:.3g} rad/s{what}"
-        handles.append(Patch(facecolor=_piece_colour(int(f["id"])), label=label))
-    if len(fragments) > _LEGEND_PIECES:
-        handles.append(Line2D([], [], linestyle="none", label=f"… and {len(fragments) - _LEGEND_PIECES} smaller pieces"))
-    handles.append(Patch(facecolor=_BROKEN, label="broken (mean β+ ≤ 0.5)"))
+                      scale=v_scale / (0.4 * min(lx, ly)), units="dots", width=3.0, zorder=3,
+                      color=[_piece_colour(int(f["id"])) for f in listed], edgecolor="black", linewidth=0.8)
+        ax.plot(xc[:, 0], xc[:, 1], "k.", markersize=3, zorder=4)
+        for f, x in zip(listed, xc):
+            ax.annotate(str(f["id"]), x, textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=4,
+                        bbox=dict(boxstyle="round,pad=0.1", facecolor="white", edgecolor="none", alpha=0.7))
+    handles = [Patch(facecolor=_piece_colour(int(f["id"])), label=label)
+               for f, label in zip(listed, piece_labels(listed, v_scale, min(lx, ly)))]
+    if small:
+        handles.append(Patch(facecolor=_DEBRIS, label=f"{len(small)} piece(s) of fewer than {DEBRIS_CELLS} cells: "
+                             "mesh-scale debris, no velocity shown"))
+    if len(debris) > len(small):
+        handles.append(Patch(facecolor=_DEBRIS, label=f"{len(debris) - len(small)} more piece(s), smaller than the "
+                             f"{_LEGEND_PIECES} listed: no velocity shown"))
+    if np.any(fragment_id < 0):
+        handles.append(Patch(facecolor=_BROKEN, label="broken (mean β+ ≤ 0.5)"))
+    handles += condition_handles
+    ncol = 2 if len(handles) > 3 else 1
+    rows = -(-len(handles) // ncol)
+    w, h = fig.get_size_inches()  # no colour bar: the plot, the title and labels, the legend below
     if wide:
-        ncol = 2 if len(handles) > 3 else 1
-        rows = -(-len(handles) // ncol)
-        w, _ = fig.get_size_inches()  # no colour bar: the plot, the title and labels, the legend
-        fig.set_size_inches(w, float(np.clip(11.0 / (lx / ly), 0.4, 4.4)) + 1.0 + 0.2 * rows)
-        fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+        fig.set_size_inches(w, h - 0.7 + 0.2 * rows)
     else:
-        w, h = fig.get_size_inches()
-        fig.set_size_inches(w + 3.8, h)
-        fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
+        fig.set_size_inches(max(w, 9.0 if ncol == 2 else w), h + 0.2 * rows)
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
     return _save(fig, path)
+
+
+_STYLES = ("-", "--", ":", "-.")
 
 
 def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, title: str) -> Path:
     """``U+_x`` (top) and ``U+_y`` (bottom) in m/s along horizontal lines ``y = heights``
-    against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body."""
+    against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body.
+    Each line has its own colour and dash pattern, the later ones drawn thinner on top,
+    so that coinciding curves (the two halves of a symmetric ring) both show."""
     values = np.asarray(values, dtype=float)
     heights = np.atleast_1d(heights)
     if values.ndim != 3 or values.shape[0] != heights.size or values.shape[1:] != (np.size(x), 2):
@@ -255,12 +522,13 @@ def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, tit
     fig.suptitle(title)
     for j, (ax, name) in enumerate(zip(axes, ("U+_x", "U+_y"))):
         for i, y in enumerate(heights):
-            ax.plot(x, values[i, :, j] / 1000.0, label=f"y = {float(y):g} mm", linewidth=1.2)
+            ax.plot(x, values[i, :, j] / 1000.0, label=f"y = {float(y):g} mm", linestyle=_STYLES[i % len(_STYLES)],
+                    linewidth=2.2 - 0.8 * min(i, 1), zorder=2 + i)
         ax.axhline(0.0, color="0.6", linewidth=0.6)
         ax.set_ylabel(f"{name} (m/s)")
         ax.grid(True, linewidth=0.3)
-    axes[0].legend(fontsize=8)
-    axes[0].set_title("horizontal velocity along horizontal lines (jumps at fractures, linear on rigid pieces)",
+        ax.legend(fontsize=8, loc="best")
+    axes[0].set_title("U+ along horizontal lines (jumps at fractures, linear on rigid pieces; gaps outside the body)",
                       fontsize=9)
     axes[1].set_xlabel("x (mm)")
     return _save(fig, path)

@@ -17,13 +17,13 @@ import numpy as np
 from ..post.energy import energy_balance
 from ..post.fragments import cell_mean, find_fragments
 from ..post.lines import default_heights, lines_csv_text, sample_lines
-from ..post.regime import classify, fragment_motions
+from ..post.regime import OPENING, classify, fragment_motions
 from ..result import Result
 from ..scenario import to_dict
 from ..solver.report import describe_degraded
 from .files import atomic_write_text
 from .units import units_block
-from .plots import plot_cells, plot_damage, plot_fragments, plot_lines, plot_velocity
+from .plots import Conditions, plot_damage, plot_divergence, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
 __all__ = [
@@ -365,21 +365,26 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
     heights = default_heights(result.mesh) if line_heights is None else tuple(float(y) for y in line_heights)
     x, along = sample_lines(result.mesh, result.U_plus, heights)
     atomic_write_text(out / "lines.csv", lines_csv_text(x, along, heights))
+    drawn = Conditions.of(result.scenario)
+    opening = OPENING * result.problem.velocity_scale() / result.mesh.h
     paths = {
         "summary": out / "summary.json",
         "vtu": out / "result.vtu",
-        "damage": plot_damage(out / "damage.png", result.mesh, result.beta, f"Damage after the collision — {tag}"),
-        "velocity": plot_velocity(out / "velocity.png", result.mesh, result.U_plus, f"Velocity after — {tag}"),
-        "divergence": plot_cells(
+        "damage": plot_damage(out / "damage.png", result.mesh, result.beta, f"Damage after the collision — {tag}",
+                              conditions=drawn),
+        "velocity": plot_velocity(out / "velocity.png", result.mesh, result.U_plus, f"Velocity after — {tag}",
+                                  conditions=drawn),
+        "divergence": plot_divergence(
             out / "divergence.png",
             result.mesh,
             result.div_U_plus,
             f"div U+ (opening fractures > 0) — {tag}",
-            "div U+ (1/s)",
-            cmap="magma",
+            opening,
+            conditions=drawn,
         ),
         "fragments": plot_fragments(
-            out / "fragments.png", result.mesh, fragment_id, data["fragments"], f"Pieces and their velocities — {tag}"
+            out / "fragments.png", result.mesh, fragment_id, data["fragments"], f"Pieces and their velocities — {tag}",
+            conditions=drawn,
         ),
         "lines_csv": out / "lines.csv",
         "lines": plot_lines(out / "lines.png", x, along, heights, f"Velocity along horizontal lines — {tag}"),

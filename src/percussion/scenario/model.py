@@ -123,7 +123,8 @@ class Clamp:
 
 @dataclass(frozen=True)
 class Percussion:
-    """External surface percussion (impulse per unit length of boundary) on ``segment``."""
+    """External surface percussion on ``segment``: ``impulse`` in N s/mm², per mm of
+    boundary and per mm of depth."""
 
     segment: Segment
     impulse: tuple[float, float]
