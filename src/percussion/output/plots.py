@@ -361,8 +361,9 @@ def reference_speed(top: float) -> float:
 
 def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
                   conditions: Conditions = _NO_CONDITIONS) -> Path:
-    """``|U|`` as a nodal colour map with a sparse set of velocity arrows on top and a
-    scale key (a reference arrow of a round speed in m/s) above the plot.
+    """``|U|`` (``U`` in mm/s, shown in m/s) as a nodal colour map with a sparse set of
+    velocity arrows on top and a scale key (a reference arrow of a round speed) in the
+    lower left corner.
 
     Arrows show the cell means of ``U`` at the centroids of a sparse set of cells; the
     longest is 0.9 of the arrow spacing.
@@ -371,7 +372,7 @@ def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
     if U.shape != (mesh.n_nodes, 2):
         raise ValueError(f"U must have shape ({mesh.n_nodes}, 2), got {U.shape}")
     speed = np.linalg.norm(U, axis=1)
-    fig, ax, _ = _nodal_axes(mesh, speed, title, "|U+| (mm/s)", "viridis", 0.0, None, conditions)
+    fig, ax, _ = _nodal_axes(mesh, speed / 1000.0, title, "|U+| (m/s)", "viridis", 0.0, None, conditions)
     cells, s = _arrow_cells(mesh)
     x, u = mesh.cell_centroids[cells], U[mesh.cells[cells]].mean(axis=1)
     top = np.linalg.norm(u, axis=1).max(initial=0.0)
