@@ -1,7 +1,7 @@
 """The fused Numba kernels of the interior point against its numpy reference.
 
 Each kernel of :class:`percussion.solver.kernels.NumbaKernels` is compared with the same
-method of :class:`percussion.solver.interior_point.NumpyKernels` on random data (cone
+method of :class:`percussion.solver.kernel_sets.NumpyKernels` on random data (cone
 points strictly inside, random directions, random Newton right-hand sides) to 1e-12
 relative; a whole velocity step solved with each kernel set reaches the same objective to
 1e-9 relative; the ``kernels`` setting is read, checked and falls back to numpy with a
@@ -9,7 +9,7 @@ warning where numba cannot be imported; a function whose cache has nowhere to go
 compiled without one; a division by zero gives ``inf``/``nan`` as in numpy; the
 preloading done before the starts' workers are forked compiles what the solver calls.
 
-Mutations checked (each made in ``kernels.py``, or in ``interior_point.py`` where its class is
+Mutations checked (each made in ``kernels.py``, or in ``kernel_sets.py`` where its class is
 named; the test seen failing; the code restored):
 ``point_terms`` with ``t^(q−2) = p·t`` instead of ``p/t`` →
 ``test_point_terms_match_numpy[1.01]`` and ``[2.0]``; ``point_terms`` dropping the
@@ -42,8 +42,9 @@ from conftest import SMALL_BAR, make
 from percussion.discrete import discretize
 from percussion.functional import strain_rate_norm
 from percussion.scenario import InteriorPointSettings, ScenarioError
-from percussion.solver import interior_point
-from percussion.solver.interior_point import ConeQPSolver, NumpyKernels, kernel_set
+from percussion.solver import kernel_sets
+from percussion.solver.interior_point import ConeQPSolver
+from percussion.solver.kernel_sets import NumpyKernels, kernel_set
 from percussion.solver.velocity import VelocityStep
 
 kernels = pytest.importorskip("percussion.solver.kernels")
@@ -213,7 +214,7 @@ def test_without_numba_the_numpy_kernels_run_with_a_warning(monkeypatch):
     p = discretize(make(SMALL_BAR, mesh={"nx": 8, "ny": 2}))
     qp = VelocityStep(p, 1.01).qp
     monkeypatch.setitem(__import__("sys").modules, "percussion.solver.kernels", None)  # import fails
-    monkeypatch.setattr(interior_point, "_FALLBACK_WARNED", False)
+    monkeypatch.setattr(kernel_sets, "_FALLBACK_WARNED", False)
     with pytest.warns(RuntimeWarning, match="numba kernels unavailable"):
         solver = ConeQPSolver(qp)
     assert solver.kernels.name == "numpy"
@@ -244,7 +245,8 @@ import numpy as np
 from percussion.discrete import discretize
 from percussion.scenario import InteriorPointSettings
 from percussion.solver import kernels
-from percussion.solver.interior_point import ConeQPSolver, preload_kernels
+from percussion.solver.interior_point import ConeQPSolver
+from percussion.solver.kernel_sets import preload_kernels
 from percussion.solver.velocity import VelocityStep
 from conftest import SMALL_BAR, make
 

@@ -40,7 +40,7 @@ from ..discrete import DiscreteProblem
 from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
-from .interior_point import preload_kernels
+from .kernel_sets import preload_kernels
 from .report import StartReport, describe_degraded
 from ..scenario.settings import STARTS, SolverSettings
 

@@ -35,16 +35,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-import warnings
-
 import numpy as np
 import qdldl
 import scipy.sparse as sp
 
-from ..scenario.settings import KERNELS, InteriorPointSettings
-from .cones import NTScaling, dot, jordan, jordan_solve, max_step_nonneg, max_step_soc, strictly_inside
+from ..scenario.settings import InteriorPointSettings
+from .cones import dot
+from .kernel_sets import kernel_set
 
-__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus", "NumpyKernels", "kernel_set", "preload_kernels"]
+__all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
 
 
 class IPMStatus(StrEnum):
@@ -193,166 +192,6 @@ class _ReducedSystem:
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self.factor.solve(rhs)
-
-
-# ---------------------------------------------------------------- the per-point work
-
-
-class NumpyKernels:
-    """The point-wise and cell-wise work of one iteration, vectorized with numpy over
-    ``(4, ng)`` arrays (the reference implementation; :class:`.kernels.NumbaKernels` fuses
-    each method into one compiled loop with the same interface and results).
-
-    ``sc``, the scaling returned by :meth:`scaling` and passed back to the other methods,
-    is opaque to the caller."""
-
-    name = "numpy"
-
-    def __init__(self, solver: "ConeQPSolver") -> None:
-        qp, m = solver.qp, solver.n_cell
-        El = solver.E_local
-        self.system = solver.system
-        self.E_local = El
-        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, 4, 64)
-        self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
-        self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
-
-    @staticmethod
-    def point_terms(s, z, a, b, q, rigid):
-        """``(r_t, φ'', ž0, Σ φ(t), max |φ' − ž0| (t > rigid), max |ž0|, sᵀz, sᵀž)`` at
-        ``t = s0``, with ``ž0 = max(φ'(t), ||z1||)`` (see :func:`.kernels.point_terms`)."""
-        t = s[0]
-        if q > 1.0:
-            dphi = a + b * q * t ** (q - 1.0)
-            d2 = b * q * (q - 1.0) * t ** (q - 2.0)
-        else:
-            dphi, d2 = a + b, 0.0
-        z_chk = z.copy()
-        z_chk[0] = np.maximum(dphi, np.sqrt(dot(z[1:], z[1:])))
-        r_t_chk = np.where(t > rigid, dphi - z_chk[0], 0.0)
-        return (
-            dphi - z[0],
-            d2,
-            z_chk[0],
-            float((a * t + b * t**q).sum()),
-            float(np.abs(r_t_chk).max(initial=0.0)),
-            float(np.abs(z_chk[0]).max(initial=0.0)),
-            float(np.vdot(s, z)),
-            float(np.vdot(s, z_chk)),
-        )
-
-    @staticmethod
-    def scaling(s, z, d2):
-        """NT scaling, ``λ = W z``, the t-row pivot ``κ = φ'' + η⁻²(2w̄0² − 1)``,
-        ``H_e0 = W⁻²[1:, 0] = −2η⁻² w̄0 w̄1`` and ``c = 2η⁻² − (2η⁻² w̄0)²/κ``
-        (``W⁻² = η⁻²(2 v vᵀ − J)``, ``v = J w̄``, ``S = η⁻² I + c w̄1 w̄1ᵀ``)."""
-        nt = NTScaling(s, z)
-        w, ieta2 = nt.w, 1.0 / nt.eta**2
-        kappa = d2 + ieta2 * (2.0 * w[0] ** 2 - 1.0)
-        H_e0 = -2.0 * ieta2 * w[0] * w[1:]
-        c_rank = 2.0 * ieta2 - (2.0 * ieta2 * w[0]) ** 2 / kappa
-        return nt, nt.apply(z), kappa, H_e0, c_rank, ieta2
-
-    def matrix_values(self, sc, D):
-        """Cell blocks ``Σ_g η⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ + D_c G_cG_cᵀ`` and node
-        blocks ``D_j G_jG_jᵀ``, summed into the system's values array."""
-        nt, _, _, _, c_rank, ieta2 = sc
-        m = self.E_local.shape[0]
-        ie = ieta2.reshape(m, 4)
-        K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, 8, 8)
-        Ew = np.matmul(nt.w[1:].T.reshape(m, 4, 1, 3), self.E_local).reshape(m, 4, 8)
-        K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
-        K_cell += D[:m, None, None] * self.GG_cell
-        return self.system.values(K_cell, D[m:, None, None] * self.GG_node)
-
-    @staticmethod
-    def reduce_rhs(sc, R2, R3):
-        """``u = W⁻¹ R3`` and ``u1 − H_e0 (u0 + R2)/κ``."""
-        nt, _, kappa, H_e0, _, _ = sc
-        u = nt.apply_inverse(R3)
-        return u, u[1:] - H_e0 * ((u[0] + R2) / kappa)
-
-    @staticmethod
-    def recover(sc, R2, u, de):
-        """``Δs = ((R2 + u0 − H_e0ᵀΔe)/κ, Δe)``, ``Δz = u − W⁻² Δs``."""
-        nt, _, kappa, H_e0, _, _ = sc
-        ds = np.empty((4, de.shape[1]))
-        ds[0] = (R2 + u[0] - dot(H_e0, de)) / kappa
-        ds[1:] = de
-        return ds, u - nt.apply_inverse_square(ds)
-
-    @staticmethod
-    def cone_residuals(sc, d2, R2, R3, ds, dz):
-        """``R2 − (φ'' Δs0 − Δz0)`` and ``R3 − (W Δz + W⁻¹ Δs)``."""
-        nt = sc[0]
-        return R2 - (d2 * ds[0] - dz[0]), R3 - (nt.apply(dz) + nt.apply_inverse(ds))
-
-    @staticmethod
-    def complementarity_rhs(sc, ds=None, dz=None, sigma_mu=0.0):
-        """``λ⁻¹ ∘ r`` with ``r = −λ∘λ`` (predictor) or, given the predictor's ``(Δs, Δz)``,
-        ``r = −λ∘λ − (W⁻¹Δs)∘(WΔz) + σμ e`` (Mehrotra's corrector)."""
-        nt, lam = sc[0], sc[1]
-        rc = -jordan(lam, lam)
-        if ds is not None:
-            rc = rc - jordan(nt.apply_inverse(ds), nt.apply(dz))
-            rc[0] += sigma_mu
-        return jordan_solve(lam, rc)
-
-    @staticmethod
-    def max_step(s, ds, z, dz, sl, dsl, y, dy):
-        return min(max_step_soc(s, ds), max_step_soc(z, dz), max_step_nonneg(sl, dsl), max_step_nonneg(y, dy))
-
-    @staticmethod
-    def gap_after(s, ds, z, dz, sl, dsl, y, dy, alpha):
-        return float(np.vdot(s + alpha * ds, z + alpha * dz) + (sl + alpha * dsl) @ (y + alpha * dy))
-
-    @staticmethod
-    def inside_after(s, ds, z, dz, alpha):
-        return strictly_inside(s + alpha * ds) and strictly_inside(z + alpha * dz)
-
-    @staticmethod
-    def restore_stationarity(s, z, a, b, q, margin):
-        """In place: ``z0 ← max(φ'(s0), ||z1|| + (z0 − ||z1||)/2)`` where that keeps
-        ``z0 − ||z1|| > margin z0``."""
-        nz1 = np.sqrt(dot(z[1:], z[1:]))
-        z0 = np.maximum(a + b * q * s[0] ** (q - 1.0), nz1 + 0.5 * (z[0] - nz1))
-        safe = z0 - nz1 > margin * z0  # not where rounding would put z on the boundary
-        z[0, safe] = z0[safe]
-
-
-_FALLBACK_WARNED = False
-
-
-def preload_kernels(settings: InteriorPointSettings) -> None:
-    """Load (or compile) the kernels ``settings.kernels`` names in this process, so that the
-    processes forked from it (the starts' workers) inherit them instead of each importing
-    numba and loading them (about 0.35 s of CPU each); nothing for numpy, or where numba
-    cannot be imported (the solver then warns, in the worker)."""
-    if settings.kernels == "numba":
-        try:
-            from .kernels import warm_up
-        except Exception:
-            return
-        warm_up()
-
-
-def kernel_set(name: str, solver: "ConeQPSolver"):
-    """The kernel set ``name`` (:data:`~percussion.scenario.settings.KERNELS`) bound to
-    ``solver``'s data. ``"numba"`` falls back to numpy, with one warning per process,
-    where numba cannot be imported (not installed, or built for another numpy)."""
-    global _FALLBACK_WARNED
-    if name not in KERNELS:
-        raise ValueError(f"unknown interior-point kernels {name!r}; known: {', '.join(KERNELS)}")
-    if name == "numba":
-        try:
-            from .kernels import NumbaKernels
-        except Exception as exc:  # ImportError, or numba refusing this numpy
-            if not _FALLBACK_WARNED:
-                warnings.warn(f"numba kernels unavailable ({exc}); the interior point uses numpy", RuntimeWarning, stacklevel=3)
-                _FALLBACK_WARNED = True
-        else:
-            return NumbaKernels(solver)
-    return NumpyKernels(solver)
 
 
 # ---------------------------------------------------------------- the method
