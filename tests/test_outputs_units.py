@@ -36,11 +36,13 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_conditions_are_drawn_outside_the_body; ``report.write_outputs`` not passing the
   conditions to ``plot_divergence``: test_every_picture_of_a_run_draws_its_conditions;
   the ``quiverkey`` call removed, ``reference_speed`` trying 1, 2, 5 in that order:
-  test_velocity_picture_has_a_scale_key; ``_clean`` off, ``DEBRIS_CELLS = 1``, the
-  deforms range off: test_fragment_legend_rounds_noise_and_leaves_out_debris; the
+  test_velocity_picture_has_a_scale_key; ``_clean`` off, ``DEBRIS_CELLS = 1``,
+  ``DEBRIS_AREA = 0``, the deforms range off:
+  test_fragment_legend_rounds_noise_and_leaves_out_debris; the
   symmetric-log branch off: test_divergence_scale_shows_the_opening_cracks; every line
   solid and 1.2 wide: test_coinciding_lines_both_show; ``_fit_title`` never wrapping:
-  test_long_titles_go_on_two_lines.
+  test_long_titles_go_on_two_lines; the noise floor of ``plot_lines`` off:
+  test_float_noise_along_lines_is_drawn_flat.
 - ``scenarios/falling-bar.toml``'s old comment ``N s per mm of boundary`` back:
   test_the_built_ins_and_the_readme_state_one_unit_of_percussion.
 """
@@ -439,7 +441,7 @@ def test_velocity_picture_has_a_scale_key(monkeypatch, tmp_path):
 def test_fragment_legend_rounds_noise_and_leaves_out_debris(tmp_path):
     from matplotlib.image import imread
 
-    from percussion.output.plots import DEBRIS_CELLS, piece_labels, plot_fragments
+    from percussion.output.plots import DEBRIS_CELLS, piece_labels, plot_fragments, split_pieces
 
     pieces = [
         {"id": 0, "velocity": [-9.41e-17, 12500.0], "angular_velocity": 1.08e-9, "motion": "rebounds"},
@@ -480,9 +482,16 @@ def test_fragment_legend_rounds_noise_and_leaves_out_debris(tmp_path):
         Figure.legend = real
     (labels,) = legends
     assert labels[:2] == ["0: v = (0, 1) m/s, ω = 0 rad/s, moves", "1: v = (0, -1) m/s, ω = 0 rad/s, moves"]
-    assert labels[2] == f"1 piece(s) of fewer than {DEBRIS_CELLS} cells: mesh-scale debris, no velocity shown"
+    assert labels[2] == f"1 piece(s) under {DEBRIS_CELLS} cells or 1 % of the area: mesh-scale debris, no velocity shown"
     assert labels[3].startswith("broken") and not any("492" in label for label in labels)
     assert imread(path).shape[1] == 1800
+    # the area bound: a 39-cell piece of a 4,000-cell body (under 1 %) is debris too
+    areas = np.ones(4000)
+    fid = np.full(4000, -1)
+    fid[:3000], fid[3000:3039], fid[3100:3108] = 0, 1, 2
+    pieces = [{"id": i} for i in range(3)]
+    listed, small, rest = split_pieces(pieces, fid, areas)
+    assert [f["id"] for f in listed] == [0] and [f["id"] for f in small] == [1, 2] and rest == small
 
 
 def test_divergence_scale_shows_the_opening_cracks():
@@ -517,3 +526,17 @@ def test_long_titles_go_on_two_lines():
 
     long = "div U+ (opening fractures > 0) — annular-disk, |U-| = 25 m/s, fragmented, 13 piece(s)"
     assert _fit_title(long, 7.5) == long.replace(" — ", "\n") and _fit_title(long, 12.0) == long
+
+
+def test_float_noise_along_lines_is_drawn_flat(monkeypatch, tmp_path):
+    from matplotlib.axes import Axes
+
+    from percussion.output.plots import plot_lines
+
+    limits = []
+    real = Axes.set_ylim
+    monkeypatch.setattr(Axes, "set_ylim", lambda self, *a, **k: limits.append(a) or real(self, *a, **k))
+    x = np.linspace(0.0, 100.0, 20)
+    rebound = np.stack([np.column_stack([1e-9 * x, np.full(20, 12500.0)])] * 2)  # U_x: noise; U_y: 12.5 m/s
+    plot_lines(tmp_path / "l.png", x, rebound, [10.0, 30.0], "lines")
+    assert limits.count((-0.0125, 0.0125)) == 1  # the U_x panel only (matplotlib sets others itself)

@@ -35,7 +35,9 @@ from .files import atomic_path
 __all__ = [
     "DAMAGE_LABEL",
     "Conditions",
+    "DEBRIS_AREA",
     "DEBRIS_CELLS",
+    "split_pieces",
     "plot_cells",
     "plot_damage",
     "plot_divergence",
@@ -389,7 +391,8 @@ def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
 _BROKEN = (0.78, 0.78, 0.78, 1.0)  # colour of the broken cells in plot_fragments
 _DEBRIS = (0.45, 0.45, 0.45, 1.0)  # colour of the pieces too small to be listed
 _LEGEND_PIECES = 12  # pieces listed one by one in the legend of plot_fragments, at most
-DEBRIS_CELLS = 9  # pieces of fewer cells (smaller than 3 x 3 elements) are mesh-scale debris in the picture
+DEBRIS_CELLS = 9  # pieces of fewer cells (smaller than 3 x 3 elements) are mesh-scale debris in the picture,
+DEBRIS_AREA = 0.01  # and so are pieces of less than this fraction of the body's area
 _NOISE = 1e-3  # velocity components below this fraction of the largest speed show as 0
 
 
@@ -400,6 +403,21 @@ def _piece_colour(i: int):
 def _clean(value: float, scale: float) -> float:
     """``value`` with float noise (below ``_NOISE × scale``) rounded to 0."""
     return 0.0 if abs(value) < _NOISE * scale else float(value)
+
+
+def split_pieces(fragments: list[dict], fragment_id: np.ndarray, cell_areas: np.ndarray):
+    """``(listed, small, rest)`` of :func:`plot_fragments`: the pieces of at least
+    :data:`DEBRIS_CELLS` cells and :data:`DEBRIS_AREA` of the body's area, the
+    ``_LEGEND_PIECES`` largest of them (``listed``); the mesh-scale debris below either
+    bound (``small``); everything not listed (``rest``, ``small`` included)."""
+    total = float(np.sum(cell_areas))
+    cells = {int(f["id"]): fragment_id == int(f["id"]) for f in fragments}
+    area = {i: float(np.sum(cell_areas[c])) for i, c in cells.items()}
+    big = lambda f: cells[int(f["id"])].sum() >= DEBRIS_CELLS and area[int(f["id"])] >= DEBRIS_AREA * total  # noqa: E731
+    by_size = sorted(fragments, key=lambda f: -area[int(f["id"])])
+    listed = [f for f in by_size if big(f)][:_LEGEND_PIECES]
+    ids = {int(f["id"]) for f in listed}
+    return listed, [f for f in by_size if not big(f)], [f for f in fragments if int(f["id"]) not in ids]
 
 
 def piece_labels(pieces: list[dict], v_scale: float, size: float) -> list[str]:
@@ -439,9 +457,10 @@ def plot_fragments(
     A piece that deforms (``motion``) gets no arrow: the legend gives the range of its
     normal velocity (``normal_velocity_range``, else ``speed_range``).
 
-    Listed are the pieces of at least :data:`DEBRIS_CELLS` cells (the ``_LEGEND_PIECES``
-    largest); smaller ones are mesh-scale debris: drawn dark grey, counted in the legend,
-    given no arrow and no velocity (so are pieces past the largest ``_LEGEND_PIECES``). Components below
+    Listed are the pieces of at least :data:`DEBRIS_CELLS` cells and :data:`DEBRIS_AREA`
+    of the body's area (the ``_LEGEND_PIECES`` largest; :func:`split_pieces`); smaller
+    ones are mesh-scale debris: drawn dark grey, counted in the legend, given no arrow
+    and no velocity (so are pieces past the largest ``_LEGEND_PIECES``). Components below
     ``_NOISE`` times the largest listed speed (and angular velocities below ``_NOISE``
     times that speed over the body's smaller side) show as 0.
 
@@ -451,12 +470,8 @@ def plot_fragments(
     fragment_id = np.asarray(fragment_id)
     if fragment_id.shape != (mesh.n_cells,):
         raise ValueError(f"fragment_id must have shape ({mesh.n_cells},), got {fragment_id.shape}")
-    cells_of = {int(f["id"]): int(np.count_nonzero(fragment_id == int(f["id"]))) for f in fragments}
-    by_size = sorted(fragments, key=lambda f: -cells_of[int(f["id"])])
-    small = [f for f in by_size if cells_of[int(f["id"])] < DEBRIS_CELLS]
-    listed = [f for f in by_size if cells_of[int(f["id"])] >= DEBRIS_CELLS][:_LEGEND_PIECES]
+    listed, small, debris = split_pieces(fragments, fragment_id, mesh.cell_areas)
     listed_ids = {int(f["id"]) for f in listed}
-    debris = [f for f in fragments if int(f["id"]) not in listed_ids]
     fig, ax, wide, condition_handles = _figure(mesh, title, conditions)
     colours = np.array([_BROKEN if i < 0 else (_piece_colour(int(i)) if int(i) in listed_ids else _DEBRIS)
                         for i in fragment_id])
@@ -480,14 +495,17 @@ def plot_fragments(
                       scale=v_scale / (0.4 * min(lx, ly)), units="dots", width=3.0, zorder=3,
                       color=[_piece_colour(int(f["id"])) for f in listed], edgecolor="black", linewidth=0.8)
         ax.plot(xc[:, 0], xc[:, 1], "k.", markersize=3, zorder=4)
-        for f, x in zip(listed, xc):
-            ax.annotate(str(f["id"]), x, textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=4,
+        middle = 0.5 * float(mesh.bounding_box[0][0] + mesh.bounding_box[1][0])
+        for f, x in zip(listed, xc):  # the id on the side toward the middle: never under a clamp or an edge
+            right = x[0] <= middle
+            ax.annotate(str(f["id"]), x, textcoords="offset points", xytext=(3 if right else -3, 3),
+                        ha="left" if right else "right", fontsize=7, zorder=7,
                         bbox=dict(boxstyle="round,pad=0.1", facecolor="white", edgecolor="none", alpha=0.7))
     handles = [Patch(facecolor=_piece_colour(int(f["id"])), label=label)
                for f, label in zip(listed, piece_labels(listed, v_scale, min(lx, ly)))]
     if small:
-        handles.append(Patch(facecolor=_DEBRIS, label=f"{len(small)} piece(s) of fewer than {DEBRIS_CELLS} cells: "
-                             "mesh-scale debris, no velocity shown"))
+        handles.append(Patch(facecolor=_DEBRIS, label=f"{len(small)} piece(s) under {DEBRIS_CELLS} cells or "
+                             f"{100 * DEBRIS_AREA:g} % of the area: mesh-scale debris, no velocity shown"))
     if len(debris) > len(small):
         handles.append(Patch(facecolor=_DEBRIS, label=f"{len(debris) - len(small)} more piece(s), smaller than the "
                              f"{_LEGEND_PIECES} listed: no velocity shown"))
@@ -512,7 +530,9 @@ def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, tit
     """``U+_x`` (top) and ``U+_y`` (bottom) in m/s along horizontal lines ``y = heights``
     against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body.
     Each line has its own colour and dash pattern, the later ones drawn thinner on top,
-    so that coinciding curves (the two halves of a symmetric ring) both show."""
+    so that coinciding curves (the two halves of a symmetric ring) both show; a panel
+    whose values all lie within ``_NOISE`` of the largest speed is drawn at ``±`` that
+    bound, so that float noise shows as the flat 0 it is."""
     values = np.asarray(values, dtype=float)
     heights = np.atleast_1d(heights)
     if values.ndim != 3 or values.shape[0] != heights.size or values.shape[1:] != (np.size(x), 2):
@@ -521,11 +541,16 @@ def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, tit
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 1, sharex=True)
     fig.suptitle(title)
+    scale = float(np.nanmax(np.abs(values), initial=0.0))
     for j, (ax, name) in enumerate(zip(axes, ("U+_x", "U+_y"))):
         for i, y in enumerate(heights):
             ax.plot(x, values[i, :, j] / 1000.0, label=f"y = {float(y):g} mm", linestyle=_STYLES[i % len(_STYLES)],
                     linewidth=2.2 - 0.8 * min(i, 1), zorder=2 + i)
         ax.axhline(0.0, color="0.6", linewidth=0.6)
+        lo, hi = ax.get_ylim()
+        floor = _NOISE * scale / 1000.0  # float noise (1e-12 m/s on a rigid rebound) stays a flat 0
+        if hi - lo < 2 * floor:
+            ax.set_ylim(-floor, floor)
         ax.set_ylabel(f"{name} (m/s)")
         ax.grid(True, linewidth=0.3)
         ax.legend(fontsize=8, loc="best")
