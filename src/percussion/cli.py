@@ -30,7 +30,7 @@ Solve one collision and write its results to DIR (default results/<name>/):
   velocity.png      |U+| and arrows, a scale arrow
   divergence.png    div U+ (opening fractures show as div U+ > 0; symmetric-log scale)
   fragments.png     cells coloured by piece, each piece's velocity as an arrow (pieces
-                    of fewer than 9 cells: mesh-scale debris, no velocity)
+                    under 9 cells or 1 % of the area: mesh-scale debris, no velocity)
   (every picture of the body draws the obstacles, clamps and percussions)
   lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
   checkpoint.npz    solver state after every outer iteration (for --restart)
