@@ -293,3 +293,13 @@ def test_the_new_starts_run_and_are_reported(tmp_path):
     for name in ("convex", "homotopy"):
         U, beta = r.start_states[name]
         assert by[name]["objective"] == pytest.approx(objective(r.problem, U, beta, 1.01), rel=1e-12)
+
+
+def test_a_builtin_follows_a_changed_material_q():
+    """The built-ins leave q_path to its default, so --set material.q=... alone is enough:
+    the path ends at the new q (it used to be refused, the file's path ending at 1.01)."""
+    from percussion.scenario import load
+
+    assert load("falling-bar", ["material.q=1.05"]).solver.q_path == (2.0, 1.5, 1.2, 1.1, 1.05)
+    assert load("slab-impact", ["material.q=1.3"]).solver.q_path == (2.0, 1.5, 1.3)
+    assert load("annular-disk").solver.q_path == (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
