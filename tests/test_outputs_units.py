@@ -31,8 +31,8 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   ``stage_counts`` all ``len(q_path)``: test_stage_counts_follow_each_starts_path; the
   other starts left out of the live line, ``transient=False``, ``no_wrap=False``:
   test_the_live_line.
-- ``output.plots``: the obstacle strip on the body's side, ``_outward`` always ``+n``,
-  every load taken for a push, ``_bounds`` without the decorations:
+- ``output.conditions``: the obstacle strip on the body's side, ``_outward`` always ``+n``,
+  every load taken for a push, ``bounds`` without the decorations:
   test_conditions_are_drawn_outside_the_body; ``report.write_outputs`` not passing the
   conditions to ``plot_divergence``: test_every_picture_of_a_run_draws_its_conditions;
   the ``quiverkey`` call removed, ``reference_speed`` trying 1, 2, 5 in that order:
@@ -378,7 +378,7 @@ def test_conditions_are_drawn_outside_the_body():
     """Obstacle strips on the obstacle's side, clamp strips outside the body, load arrows
     from outside onto the loaded face (a push) or away from it (a pull); the plot's
     limits take them in."""
-    from percussion.output.plots import Conditions, _bounds, _decorations
+    from percussion.output.conditions import Conditions, bounds, decorations
 
     bar = rectangle(400.0, 40.0, 20, 4)
     conditions = Conditions(
@@ -387,7 +387,7 @@ def test_conditions_are_drawn_outside_the_body():
         loads=((np.array([[150.0, 40.0], [250.0, 40.0]]), np.array([0.0, -3.0])),
                (np.array([[0.0, 0.0], [0.0, 40.0]]), np.array([-1.0, 0.0]))),
     )
-    items = _decorations(bar, conditions)
+    items = decorations(bar, conditions)
     assert [kind for kind, _, _ in items] == ["obstacle", "clamp", "load", "load"]
     obstacle, clamp, push, pull = (points for _, points, _ in items)
     assert obstacle[:, 1].min() == pytest.approx(-4.0) and obstacle[:, 1].max() == 0.0  # below the floor
@@ -395,7 +395,7 @@ def test_conditions_are_drawn_outside_the_body():
     tails, tips = push[:, 0], push[:, 1]
     assert np.all(tails[:, 1] > 40.0) and np.allclose(tips[:, 1], 40.0) and np.all(tips[:, 0] > 150.0)
     assert np.allclose(pull[:, 0, 0], 0.0) and np.all(pull[:, 1, 0] < 0.0)  # pulled out to the left
-    lo, hi = _bounds(bar, conditions)
+    lo, hi = bounds(bar, conditions)
     assert lo[1] == pytest.approx(-4.0) and hi[0] == pytest.approx(404.0) and hi[1] > 40.0 and lo[0] < 0.0
 
 
@@ -441,7 +441,7 @@ def test_velocity_picture_has_a_scale_key(monkeypatch, tmp_path):
 def test_fragment_legend_rounds_noise_and_leaves_out_debris(tmp_path):
     from matplotlib.image import imread
 
-    from percussion.output.plots import DEBRIS_CELLS, piece_labels, plot_fragments, split_pieces
+    from percussion.output.plots import DEBRIS_CELLS, piece_labels, split_pieces
 
     pieces = [
         {"id": 0, "velocity": [-9.41e-17, 12500.0], "angular_velocity": 1.08e-9, "motion": "rebounds"},

@@ -4,17 +4,15 @@ Axes are in mm with equal aspect. Bodies much wider than tall (the 4000 × 200 m
 get a 12-inch-wide figure whose height follows the body, with a horizontal colour bar
 below the plot so that it does not squash it; compact bodies get a vertical colour bar.
 
-Every picture of the body draws its boundary conditions (:class:`Conditions`): each
-obstacle as its face (dark line) with a hatched strip on the obstacle's side, each
-clamped segment as a black line with a cross-hatched strip outside the body, each
-loaded segment as red arrows in the direction of the impulse, with its size
-(N s/mm²). The strips are a tenth of the body's smaller side deep; the plot's limits
-take them in.
+Every picture of the body draws its boundary conditions (:mod:`.conditions`).
+
+One function per picture and the layout helpers they share (figure size, colour bar,
+legend, title, atomic save): about 450 lines, kept in one module so that every picture
+follows the same layout rules.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,17 +22,16 @@ from matplotlib import colormaps
 from matplotlib.collections import PolyCollection
 from matplotlib.colors import Normalize, SymLogNorm
 from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch, Polygon
+from matplotlib.patches import Patch
 from matplotlib.tri import Triangulation
 from scipy.spatial import cKDTree
 
 from ..mesh import QuadMesh
+from .conditions import NO_CONDITIONS, Conditions, bounds, draw_conditions, extent
 from .files import atomic_path
 
 __all__ = [
     "DAMAGE_LABEL",
-    "Conditions",
     "DEBRIS_AREA",
     "DEBRIS_CELLS",
     "split_pieces",
@@ -57,121 +54,11 @@ _ARROWS = 40  # arrows along the longer side of the body in plot_velocity ...
 _MAX_ARROWS = 400  # ... but about this many at most (compact bodies)
 
 
-def _extent(mesh: QuadMesh) -> tuple[float, float]:
-    lo, hi = mesh.bounding_box
-    return float(hi[0] - lo[0]), float(hi[1] - lo[1])
-
-
-@dataclass(frozen=True)
-class Conditions:
-    """The boundary conditions drawn on every picture: ``obstacles`` ``((segment,
-    normal), ...)`` (normal toward the body), ``clamped`` ``(segment, ...)``, ``loads``
-    ``((segment, impulse), ...)`` (impulse in N s/mm²)."""
-
-    obstacles: tuple = ()
-    clamped: tuple = ()
-    loads: tuple = ()
-
-    @classmethod
-    def of(cls, scenario) -> "Conditions":
-        """The conditions of a :class:`~percussion.scenario.Scenario`."""
-        return cls(
-            obstacles=tuple((np.asarray(o.segment, float), np.asarray(o.normal, float)) for o in scenario.obstacles),
-            clamped=tuple(np.asarray(c.segment, float) for c in scenario.clamped),
-            loads=tuple((np.asarray(p.segment, float), np.asarray(p.impulse, float)) for p in scenario.percussions),
-        )
-
-
-_NO_CONDITIONS = Conditions()
-_STRIP = 0.1  # depth of the obstacle and clamp strips, times the body's smaller side
-_LOAD_ARROW = 0.35  # length of the load arrows, times the body's smaller side
-
-
-def _outward(mesh: QuadMesh, segment: np.ndarray) -> np.ndarray:
-    """The unit normal of ``segment`` pointing away from the body (from the nearest cell
-    centroid to the segment's midpoint)."""
-    a, b = segment
-    t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-300)
-    n = np.array([-t[1], t[0]])
-    mid = 0.5 * (a + b)
-    _, cell = cKDTree(mesh.cell_centroids).query(mid)
-    return n if float((mid - mesh.cell_centroids[cell]) @ n) >= 0 else -n
-
-
-def _decorations(mesh: QuadMesh, conditions: Conditions) -> list:
-    """What :func:`_draw_conditions` draws, as ``(kind, points, extra)``: hatched strips
-    (obstacles, clamps) and load arrows ``(tail, head)``."""
-    lx, ly = _extent(mesh)
-    depth = _STRIP * min(lx, ly)
-    items = []
-    for segment, normal in conditions.obstacles:
-        n = normal / np.linalg.norm(normal)
-        a, b = segment
-        items.append(("obstacle", np.array([a, b, b - depth * n, a - depth * n]), segment))
-    for segment in conditions.clamped:
-        n = _outward(mesh, segment)
-        a, b = segment
-        items.append(("clamp", np.array([a, b, b + depth * n, a + depth * n]), segment))
-    for segment, impulse in conditions.loads:
-        size = float(np.linalg.norm(impulse))
-        if size == 0:
-            continue
-        u = impulse / size
-        a, b = segment
-        length = _LOAD_ARROW * min(lx, ly)
-        count = int(np.clip(round(np.linalg.norm(b - a) / (0.4 * length)), 2, 9))
-        heads = a + np.linspace(0.1, 0.9, count)[:, None] * (b - a)
-        pushes = float(u @ _outward(mesh, segment)) < 0  # toward the body: arrows come from outside
-        tails = heads - length * u if pushes else heads
-        tips = heads if pushes else heads + length * u
-        items.append(("load", np.stack([tails, tips], axis=1), size))
-    return items
-
-
-def _bounds(mesh: QuadMesh, conditions: Conditions) -> tuple[np.ndarray, np.ndarray]:
-    """The bounding box of the body and its drawn conditions."""
-    lo, hi = (np.array(v, dtype=float) for v in mesh.bounding_box)
-    for _, points, _ in _decorations(mesh, conditions):
-        pts = points.reshape(-1, 2)
-        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
-    return lo, hi
-
-
-def _draw_conditions(ax: Axes, mesh: QuadMesh, conditions: Conditions) -> list:
-    """Draw the obstacles, clamps and loads; return legend handles for those present."""
-    handles, seen = [], set()
-    for kind, points, extra in _decorations(mesh, conditions):
-        if kind == "obstacle":
-            ax.add_patch(Polygon(points, closed=True, facecolor="0.88", edgecolor="0.35", hatch="////",
-                                 linewidth=0.0, zorder=2))
-            ax.plot(extra[:, 0], extra[:, 1], color="0.15", linewidth=2.0, solid_capstyle="butt", zorder=5)
-            label = "obstacle (hatched side)"
-        elif kind == "clamp":
-            ax.add_patch(Polygon(points, closed=True, facecolor="white", edgecolor="black", hatch="xxx",
-                                 linewidth=0.0, zorder=2))
-            ax.plot(points[:2, 0], points[:2, 1], color="black", linewidth=2.5, solid_capstyle="butt", zorder=5)
-            label = "clamped (U+ = 0)"
-        else:
-            for tail, tip in points:
-                ax.annotate("", xy=tip, xytext=tail, zorder=6,
-                            arrowprops=dict(arrowstyle="-|>", color="crimson", linewidth=1.6, shrinkA=0, shrinkB=0))
-            label = f"percussion {extra:.4g} N s/mm²"
-        if label not in seen:
-            seen.add(label)
-            if kind == "obstacle":
-                handles.append(Patch(facecolor="0.88", edgecolor="0.35", hatch="////", label=label))
-            elif kind == "clamp":
-                handles.append(Patch(facecolor="white", edgecolor="black", hatch="xxx", label=label))
-            else:
-                handles.append(Line2D([], [], color="crimson", marker=">", linewidth=1.6, label=label))
-    return handles
-
-
-def _figure(mesh: QuadMesh, title: str, conditions: Conditions = _NO_CONDITIONS) -> tuple[Figure, Axes, bool, list]:
+def _figure(mesh: QuadMesh, title: str, conditions: Conditions = NO_CONDITIONS) -> tuple[Figure, Axes, bool, list]:
     """A figure sized to the body and its drawn conditions, its axes (mm, equal aspect,
     fitted to them, the conditions drawn), whether the body is wide and the legend
     handles of the conditions."""
-    lo, hi = _bounds(mesh, conditions)
+    lo, hi = bounds(mesh, conditions)
     lx, ly = float(hi[0] - lo[0]), float(hi[1] - lo[1])
     aspect = lx / ly
     wide = aspect > _WIDE
@@ -189,7 +76,7 @@ def _figure(mesh: QuadMesh, title: str, conditions: Conditions = _NO_CONDITIONS)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_title(_fit_title(title, size[0]))
-    return fig, ax, wide, _draw_conditions(ax, mesh, conditions)
+    return fig, ax, wide, draw_conditions(ax, mesh, conditions)
 
 
 def _fit_title(title: str, width_in: float) -> str:
@@ -242,7 +129,7 @@ def _triangulation(mesh: QuadMesh) -> Triangulation:
 
 def _nodal_axes(
     mesh: QuadMesh, values: np.ndarray, title: str, label: str, cmap: str, vmin: float | None, vmax: float | None,
-    conditions: Conditions = _NO_CONDITIONS,
+    conditions: Conditions = NO_CONDITIONS,
 ) -> tuple[Figure, Axes, bool]:
     """Figure with a Gouraud-shaded nodal field, its colour bar and the conditions."""
     values = _check(values, mesh.n_nodes, "nodal")
@@ -262,7 +149,7 @@ def plot_nodal(
     cmap: str = "viridis",
     vmin: float | None = None,
     vmax: float | None = None,
-    conditions: Conditions = _NO_CONDITIONS,
+    conditions: Conditions = NO_CONDITIONS,
 ) -> Path:
     """Nodal (Q1) scalar field, Gouraud-shaded on the quads split into triangles."""
     fig, _, _ = _nodal_axes(mesh, values, title, label, cmap, vmin, vmax, conditions)
@@ -278,7 +165,7 @@ def plot_cells(
     cmap: str = "viridis",
     vmin: float | None = None,
     vmax: float | None = None,
-    conditions: Conditions = _NO_CONDITIONS,
+    conditions: Conditions = NO_CONDITIONS,
     norm: Normalize | None = None,
     ticks=None,
 ) -> Path:
@@ -318,7 +205,7 @@ def plot_divergence(
     div: np.ndarray,
     title: str,
     opening: float,
-    conditions: Conditions = _NO_CONDITIONS,
+    conditions: Conditions = NO_CONDITIONS,
 ) -> Path:
     """``div U+`` per cell on a symmetric-log scale, linear below ``opening`` (1/s: the
     regime's opening threshold, ``0.01 V / h̄``), so that the opening cracks, orders of
@@ -330,7 +217,7 @@ def plot_divergence(
 
 
 def plot_damage(path: str | Path, mesh: QuadMesh, beta: np.ndarray, title: str,
-                conditions: Conditions = _NO_CONDITIONS) -> Path:
+                conditions: Conditions = NO_CONDITIONS) -> Path:
     """Damage map: β+ on ``RdYlBu`` over [0, 1] (red = broken, blue = sound)."""
     return plot_nodal(path, mesh, beta, title, DAMAGE_LABEL, cmap="RdYlBu", vmin=0.0, vmax=1.0,
                       conditions=conditions)
@@ -341,7 +228,7 @@ def _arrow_cells(mesh: QuadMesh) -> tuple[np.ndarray, float]:
     ``_ARROWS`` along the longer side, at most about ``_MAX_ARROWS`` in all), each point
     snapped to the nearest cell centroid, points farther than ``s`` from one dropped."""
     lo, _ = mesh.bounding_box
-    lx, ly = _extent(mesh)
+    lx, ly = extent(mesh)
     s = max(max(lx, ly) / _ARROWS, np.sqrt(lx * ly / _MAX_ARROWS))
     gx = lo[0] + s * (np.arange(max(1, round(lx / s))) + 0.5)
     gy = lo[1] + s * (np.arange(max(1, round(ly / s))) + 0.5)
@@ -362,7 +249,7 @@ def reference_speed(top: float) -> float:
 
 
 def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
-                  conditions: Conditions = _NO_CONDITIONS) -> Path:
+                  conditions: Conditions = NO_CONDITIONS) -> Path:
     """``|U|`` (``U`` in mm/s, shown in m/s) as a nodal colour map with a sparse set of
     velocity arrows on top and a scale key (a reference arrow of a round speed) in the
     lower left corner.
@@ -447,7 +334,7 @@ def plot_fragments(
     fragment_id: np.ndarray,
     fragments: list[dict],
     title: str,
-    conditions: Conditions = _NO_CONDITIONS,
+    conditions: Conditions = NO_CONDITIONS,
 ) -> Path:
     """Cells coloured by fragment (broken cells light grey), each listed fragment's mean
     velocity as an arrow in its colour from the cell nearest its centroid (a dot; the
@@ -476,7 +363,7 @@ def plot_fragments(
     colours = np.array([_BROKEN if i < 0 else (_piece_colour(int(i)) if int(i) in listed_ids else _DEBRIS)
                         for i in fragment_id])
     ax.add_collection(PolyCollection(mesh.nodes[mesh.cells], facecolors=colours, edgecolors="face", linewidths=0.2))
-    lx, ly = _extent(mesh)
+    lx, ly = extent(mesh)
     listed = sorted(listed, key=lambda f: int(f["id"]))
     v_scale = max((float(np.linalg.norm(f["velocity"])) for f in listed), default=0.0)
     if listed:

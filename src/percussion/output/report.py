@@ -23,7 +23,8 @@ from ..scenario import to_dict
 from ..solver.report import describe_degraded
 from .files import atomic_write_text
 from .units import units_block
-from .plots import Conditions, plot_damage, plot_divergence, plot_fragments, plot_lines, plot_velocity
+from .conditions import Conditions
+from .plots import plot_damage, plot_divergence, plot_fragments, plot_lines, plot_velocity
 from .vtu import write_vtu
 
 __all__ = [

@@ -20,6 +20,9 @@ pairwise in numpy, and ``t^(q−2)``, ``t^q`` are derived from one ``t^(q−1)``
 agree to rounding. Compiled on first use and cached next to this module (``cache=True``),
 or where ``NUMBA_CACHE_DIR`` says; where no cache directory is writable the kernels are
 compiled in each process instead.
+
+About 430 lines: one kernel per operation of the iteration, each short, kept together so
+that the fused code can be read against :class:`~.kernel_sets.NumpyKernels` in one place.
 """
 
 from __future__ import annotations
