@@ -20,7 +20,8 @@ choosing by the saved ``objective_previous`` (the old code) →
 ``minima`` not merging equal points, or its gap measured from the worst point →
 ``test_the_distinct_minima_are_listed...``; ``ambiguity`` comparing ``>=`` the gap →
 same test; the floor not reset after the convex stage, or held in every start →
-``test_the_new_starts_run_and_are_reported``.
+``test_the_new_starts_run_and_are_reported``; the interior point raising at its
+iteration limit whatever its best iterate → ``test_an_interior_point_out_of_iterations...``.
 """
 
 import json
@@ -303,3 +304,21 @@ def test_a_builtin_follows_a_changed_material_q():
     assert load("falling-bar", ["material.q=1.05"]).solver.q_path == (2.0, 1.5, 1.2, 1.1, 1.05)
     assert load("slab-impact", ["material.q=1.3"]).solver.q_path == (2.0, 1.5, 1.3)
     assert load("annular-disk").solver.q_path == (2.0, 1.5, 1.2, 1.1, 1.05, 1.01)
+
+
+def test_an_interior_point_out_of_iterations_returns_a_good_best_iterate():
+    """Stall detection off (a window longer than the run) and an unreachable tolerance: the
+    method runs out of iterations; its best iterate is below almost_tolerance, so it is
+    returned as almost solved (it used to fail and go to Clarabel); with a limit too short
+    to get there, it still fails."""
+    p = discretize(make(SMALL_BAR))
+    step = VelocityStep(p, 1.01)
+    tangent = np.maximum(strain_rate_norm(p, p.U_before), 1e-10 * p.velocity_scale() / p.mesh.h)
+    a, b = step.point_costs(p.beta_before, tangent)
+    long = ConeQPSolver(step.qp, InteriorPointSettings(max_iterations=60, stall_window=1000))
+    res = long.solve(a, b, p.U_before / step.V, tol=1e-16)
+    assert res.status is IPMStatus.ALMOST_SOLVED and res.iterations == 60
+    assert max(res.primal_residual, res.dual_residual, res.gap) <= 1e-6
+    short = ConeQPSolver(step.qp, InteriorPointSettings(max_iterations=3, stall_window=1000))
+    with pytest.raises(IPMFailure, match="no convergence in 3 iterations"):
+        short.solve(a, b, p.U_before / step.V, tol=1e-16)

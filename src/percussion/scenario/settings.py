@@ -57,7 +57,9 @@ class InteriorPointSettings:
     ``almost_tolerance``: when the merit has not halved over ``stall_window`` iterations
     and is below this, the iteration has stalled at the limit of the arithmetic and the
     best iterate is returned as *almost solved* (cf. Clarabel's reduced tolerances);
-    ``max_iterations``: iterations (= factorizations) before the step fails;
+    ``max_iterations``: iterations (= factorizations) before the step fails — or, when
+    its best iterate is below ``almost_tolerance``, returns that iterate as *almost
+    solved*, as a stall does;
     ``step_fraction``: fraction of the largest step to the cone boundaries;
     ``backtrack_factor``, ``backtrack_tries``: shortening of a step that rounding put
     outside a cone; ``cold_shift``: distance from the cone boundaries of a cold start

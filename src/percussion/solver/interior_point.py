@@ -385,6 +385,8 @@ class ConeQPSolver:
                 # keeping half of z's distance to the boundary; see the note on ž)
                 kern.restore_stationarity(s, z, a, b, q, st.boundary_margin)
         if status is None:
+            if best is not None and best[0] <= st.almost_tolerance:
+                return stalled()  # out of iterations, but its best iterate is as good as a stall's
             raise IPMFailure(
                 f"no convergence in {st.max_iterations} iterations (residual {res:.1e}, gap {gap_rel:.1e})", factorizations
             )
