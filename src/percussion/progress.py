@@ -28,14 +28,14 @@ __all__ = ["Progress", "stage_counts", "log_line", "live_line"]
 
 def stage_counts(q_path) -> dict[str, int]:
     """Stages of each start's path for the continuation ``q_path`` (as
-    :func:`percussion.solver._start_state` sets them up)."""
+    :func:`percussion.solver.start_state` sets them up)."""
     import numpy as np
 
     from .scenario.settings import STARTS
-    from .solver import SolverState, _start_state
+    from .solver import SolverState, start_state
 
     blank = SolverState(U=np.zeros(0), beta=np.zeros(0), q_path=())
-    return {name: len(_start_state(name, blank, tuple(q_path)).q_path) for name in STARTS}
+    return {name: len(start_state(name, blank, tuple(q_path)).q_path) for name in STARTS}
 
 
 def _stage(rec: dict, counts: dict[str, int]) -> str:

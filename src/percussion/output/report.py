@@ -201,8 +201,8 @@ def minima(result: Result, fragments=None) -> list[dict]:
     :data:`SAME_POINT` with the same number of pieces count as one point."""
     points: list[dict] = []
     best = result.objective
-    for start in sorted(result.start_states, key=lambda n: result.at_start(n).objective):
-        r = result if start == result.start else result.at_start(start)
+    runs = {n: result if n == result.start else result.at_start(n) for n in result.start_states}
+    for start, r in sorted(runs.items(), key=lambda item: item[1].objective):
         J = r.objective
         if start == result.start and fragments is not None:
             frags = fragments
@@ -258,6 +258,8 @@ def summary(result: Result, fragments=None) -> dict:
     sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
     areas = result.mesh.cell_areas
     violation = result.constraint_violation
+    found = minima(result, fragments)
+    almost, steps = almost_solved_steps(result)
     return {
         "scenario": result.scenario.name,
         "units": units_block(),
@@ -280,11 +282,11 @@ def summary(result: Result, fragments=None) -> dict:
         "start": result.start,
         "starts": result.starts,
         "degraded": degraded_steps(result),
-        "minima": (found := minima(result, fragments)),
-        "minima_spread": (found[-1]["gap"] if found else 0.0),
+        "minima": found,
+        "minima_spread": found[-1]["gap"] if found else 0.0,
         "ambiguity": ambiguity(found),
-        "almost_solved_steps": almost_solved_steps(result)[0],
-        "velocity_steps": almost_solved_steps(result)[1],
+        "almost_solved_steps": almost,
+        "velocity_steps": steps,
         "history": result.history,
         "energy_balance": energy_balance(result),
         "n_fragments": len(fragments),

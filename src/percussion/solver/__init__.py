@@ -53,10 +53,11 @@ __all__ = [
     "describe_degraded",
     "load_checkpoint",
     "solve_problem",
+    "start_state",
 ]
 
 
-def _start_state(name: str, state: SolverState, q_path: tuple[float, ...]) -> SolverState:
+def start_state(name: str, state: SolverState, q_path: tuple[float, ...]) -> SolverState:
     """The initial ``state`` set up for start ``name`` (see :data:`STARTS`)."""
     if name == "continuation":
         return replace(state, q_path=tuple(q_path))
@@ -108,7 +109,7 @@ def solve_problem(
         names.remove("homotopy")  # without the concave term the floor does nothing: 'direct' again
     blank = initial_state(problem, settings)
     for s in names:
-        _start_state(s, blank, q_path)
+        start_state(s, blank, q_path)
     finished: dict[str, SolveOutput] = {}
     plan: dict[str, SolverState] = {}
 
@@ -128,7 +129,7 @@ def solve_problem(
             names = ["restart"]
     for name in names:
         if name not in finished and name not in plan:
-            plan[name] = _start_state(name, initial_state(problem, settings), q_path)
+            plan[name] = start_state(name, initial_state(problem, settings), q_path)
 
     lock = threading.Lock()
     failures: dict[str, str] = {}
