@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from percussion.mesh import QuadMesh, rectangle
-from percussion.post.fragments import Fragment, cell_mean, find_fragments
+from percussion.pieces import Fragment, cell_mean, find_fragments
 
 
 def rigid(x: np.ndarray, v: tuple[float, float], omega: float, about: tuple[float, float]) -> np.ndarray:

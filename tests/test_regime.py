@@ -12,7 +12,7 @@ from percussion.discrete import discretize
 from percussion.mesh import QuadMesh, annulus, build_mesh, rectangle
 from percussion.output.plots import plot_fragments, plot_lines
 from percussion.output.vtu import read_vtu
-from percussion.post.fragments import find_fragments
+from percussion.pieces import find_fragments
 from percussion.post.lines import column_names, default_heights, lines_csv_text, sample_lines
 from percussion.post.regime import MOTIONS, REGIMES, classify, fragment_motions
 

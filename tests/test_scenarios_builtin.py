@@ -17,7 +17,7 @@ import by_hand
 from conftest import check_invariants
 from percussion import solve
 from percussion.post.energy import energy_balance
-from percussion.post.fragments import find_fragments
+from percussion.pieces import find_fragments
 from percussion.post.regime import fragment_motions
 from percussion.mesh import build_mesh, contact_nodes
 from percussion.scenario import builtin_names, builtin_text, from_dict, load, to_dict, to_toml

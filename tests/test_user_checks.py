@@ -353,7 +353,7 @@ def motions_of(U, scenario=None):
     ``U+`` made by hand (the reference speed is max |U-| = 1000 mm/s)."""
     from types import SimpleNamespace
 
-    from percussion.post.fragments import find_fragments
+    from percussion.pieces import find_fragments
     from percussion.post.regime import fragment_motions
 
     s = make(BLOCK) if scenario is None else scenario

@@ -138,6 +138,7 @@ def solve(
                 "conic_iterations": o.conic_iterations,
                 "wall_time_s": o.wall_time_s,
                 "report": o.report.to_dict(),
+                **({"moves": o.moves} if o.moves else {}),
             }
             for o in outputs
         ]

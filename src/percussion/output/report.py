@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..post.energy import energy_balance
-from ..post.fragments import cell_mean, find_fragments
+from ..pieces import cell_mean, find_fragments
 from ..post.lines import default_heights, lines_csv_text, sample_lines
 from ..post.regime import OPENING, classify, fragment_motions
 from ..result import Result
@@ -31,6 +31,7 @@ __all__ = [
     "summary",
     "degraded_steps",
     "minima",
+    "moves_block",
     "ambiguity",
     "write_outputs",
     "clear_outputs",
@@ -249,6 +250,28 @@ def ambiguity(points: list[dict]) -> str:
     )
 
 
+def moves_block(result: Result) -> dict:
+    """What the non-local moves (:mod:`percussion.solver.moves`) did: from which start,
+    how many local solves were made and kept, ``J`` before and after, and every local solve
+    (kind, pieces, floor, ``J``, accepted). ``tried = 0`` when there was nothing to move."""
+    for s in result.starts:
+        records = s.get("moves")
+        if records:
+            before = records[0]["objective_before"]
+            accepted = [r for r in records if r["accepted"]]
+            after = accepted[-1]["objective"] if accepted else before
+            return {
+                "from": s["name"].removesuffix("+moves"),
+                "tried": len(records),
+                "accepted": len(accepted),
+                "objective_before": before,
+                "objective_after": after,
+                "relative_change": (after - before) / abs(before) if before else 0.0,
+                "local_solves": records,
+            }
+    return {"from": result.start, "tried": 0, "accepted": 0, "local_solves": []}
+
+
 def summary(result: Result, fragments=None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
     :func:`find_fragments` when the caller has them already. ``units`` names the unit of
@@ -282,6 +305,7 @@ def summary(result: Result, fragments=None) -> dict:
         "start": result.start,
         "starts": result.starts,
         "degraded": degraded_steps(result),
+        "moves": moves_block(result),
         "minima": found,
         "minima_spread": found[-1]["gap"] if found else 0.0,
         "ambiguity": ambiguity(found),

@@ -2,7 +2,7 @@
 
 **Regime** (paper section 4: "not fractured, fractured and fragmented"; SPEC §6). A cell
 is *damaged* when the mean of β+ over its four nodes is at most ``threshold`` (0.5, the
-complement of :func:`~percussion.post.fragments.find_fragments`' sound cells). The
+complement of :func:`~percussion.pieces.find_fragments`' sound cells). The
 damaged cells are grouped into *zones*: connected components through shared edges. For
 each zone, with its area ``A``, its extent ``L`` (its diameter: the largest width of its
 nodes over 32 directions) and the mean size ``h`` of its cells (``sqrt`` of the mean cell
@@ -63,7 +63,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..mesh import QuadMesh, contact_nodes
-from .fragments import Fragment, cell_mean, find_fragments
+from ..pieces import Fragment, cell_mean, find_fragments
 
 __all__ = ["classify", "damaged_zones", "fragment_motions", "REGIMES", "MOTIONS"]
 

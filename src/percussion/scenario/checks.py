@@ -189,6 +189,13 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
             f"solver.floor_min = {show(settings.floor_min)} is above solver.floor_start = "
             f"{show(settings.floor_start)}: the tangent floor falls from floor_start to floor_min",
         )
+    for i, floor in enumerate(settings.move_floors):
+        if not floor > 0:
+            raise ctx.error(
+                f"solver.move_floors[{i}]",
+                f"solver.move_floors[{i}] = {show(floor)} must be > 0: a move's local solve starts its tangent "
+                f"floor there",
+            )
     return Scenario(
         name=name,
         geometry=geometry,

@@ -261,6 +261,11 @@ _SECTIONS: dict[str, _Section] = {
             "hold_max_iterations": _Key(_int, rule=_AT_LEAST_ONE),
             "jump": _Key(_float, rule=_POSITIVE),
             "kkt_rigid": _Key(_float, rule=_POSITIVE),
+            "moves": _Key(_int, rule=_NON_NEGATIVE),
+            "move_floors": _Key(_floats),
+            "move_tolerance": _Key(_float, rule=_POSITIVE),
+            "move_residual": _Key(_float, rule=_POSITIVE),
+            "move_threshold": _Key(_float, rule=_OPEN_UNIT),
             "starts": _Key(_starts),
             "velocity_solver": _Key(_velocity_solver),
             "interior_point": _Key(

@@ -157,7 +157,14 @@ class SolverSettings:
     rise of ``J`` after an *almost solved*
     interior-point step beyond which the step is redone by Clarabel (rounding-level rises
     at the end of a run are 1e-7–4e-6); ``kkt_rigid``: strain-rate norm (in ``V/h̄``)
-    below which the KKT check treats a Gauss point as rigid; ``starts``: the starting
+    below which the KKT check treats a Gauss point as rigid; ``moves``: the budget of
+    local solves of the non-local moves made from the best start's end
+    (:mod:`percussion.solver.moves`; 0: none); ``move_floors``: the tangent floors (in
+    ``V/h̄``) a move's local solve starts from, tried in turn; ``move_tolerance``: the
+    relative decrease of ``J`` at which a move is accepted; ``move_residual``: the
+    residual of a piece's rigid fit above which it counts as deforming (and a move sets it
+    in rigid motion); ``move_threshold``: the cell mean of ``β`` above which a cell is
+    sound (the pieces are the connected sound cells); ``starts``: the starting
     paths (:data:`STARTS`, all four by default: each reaches the lowest ``J`` on some case
     of ``benchmarks/starts.py``), the lowest ``J`` wins; ``velocity_solver``: one of
     :data:`VELOCITY_SOLVERS`; ``interior_point``, ``clarabel``, ``damage``: the inner
@@ -176,6 +183,11 @@ class SolverSettings:
     hold_max_iterations: int = 5
     jump: float = 1e-3
     kkt_rigid: float = 1e-6
+    moves: int = 24
+    move_floors: tuple[float, ...] = (1e-4, 1e-5)
+    move_tolerance: float = 1e-5
+    move_residual: float = 0.02
+    move_threshold: float = 0.5
     starts: tuple[str, ...] = STARTS
     velocity_solver: str = "interior-point"
     interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)

@@ -11,8 +11,11 @@ one run of :func:`run_continuation`:
   started again;
 * ``"homotopy"`` — as ``"direct"``, the floor held at each level until ``J`` settles.
 
-The start with the lowest ``J`` is the answer; every start's ``J`` is reported, and the
-output stage lists the distinct stationary points they reached. On the case set of
+From the end of the start with the lowest ``J``, non-local moves (:mod:`.moves`: a
+deforming piece set in rigid motion, then a local solve) look for a lower stationary
+point within a budget of local solves; a point they find is one more result,
+``"<start>+moves"``. The lowest ``J`` is the answer; every start's ``J`` is reported, and
+the output stage lists the distinct stationary points found. On the case set of
 ``benchmarks/starts.py`` each of the four gives the lowest ``J`` somewhere, which is why
 all four run by default. Several
 starts run in parallel worker processes (the solver is numpy-bound Python: threads would
@@ -41,12 +44,15 @@ from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
 from .kernel_sets import preload_kernels
+from .moves import MoveKind, MoveRecord, polish
 from .report import StartReport, describe_degraded
 from ..scenario.settings import STARTS, SolverSettings
 
 __all__ = [
     "Checkpoint",
     "CheckpointError",
+    "MoveKind",
+    "MoveRecord",
     "SolveOutput",
     "SolverFailure",
     "StartReport",
@@ -170,6 +176,18 @@ def solve_problem(
     if not outputs:
         raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
     best = min(outputs, key=lambda o: o.objective)
+    if not any(o.moves for o in outputs):  # the moves, unless a restart found them made
+        polished, records = polish(problem, settings, best, progress=None if progress is None else (
+            lambda record: progress({"start": f"{best.name}+moves", **record})))
+        with lock:
+            if polished is not None:
+                finished[polished.name] = polished
+                outputs.append(polished)
+                best = polished
+            elif records:  # tried, none lowered J: say so on the start they began from
+                finished[best.name] = best = replace(best, moves=[r.to_dict() for r in records])
+                outputs = [finished[n] for n in names if n in finished]
+            save()
     return best, outputs, failures
 
 

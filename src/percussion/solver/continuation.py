@@ -21,7 +21,7 @@ every outer iteration the state is written to a checkpoint.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -57,6 +57,8 @@ class SolveOutput:
     conic_iterations: int  # interior-point factorizations and Clarabel iterations, all steps
     wall_time_s: float
     history: list
+    # the local solves of the non-local moves made from this point (:mod:`.moves`), as dicts
+    moves: list = field(default_factory=list)
 
     @property
     def report(self) -> StartReport:

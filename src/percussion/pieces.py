@@ -1,10 +1,14 @@
-"""Fragments: the pieces a collision breaks a body into, and their rigid motions.
+"""Pieces: the connected parts of the sound cells of a damage field, and their rigid motions.
 
 A cell is *sound* when the mean of β+ over its four nodes exceeds a threshold; the
 fragments are the connected components of the sound cells, two cells being connected
 when they share an edge. Each fragment's velocity U+ is fitted in the least-squares
 sense by a rigid motion ``U(x) ≈ v + ω e_z × (x − x_c)`` with the 2×2 Gauss rule of
 :func:`percussion.operators.gauss_rule`.
+
+It sits with the discrete operators, below the solver, because both the solver (its
+non-local moves, :mod:`percussion.solver.moves`, set a deforming piece in rigid motion)
+and the post-processing (the fragments reported after the collision) need it.
 """
 
 from __future__ import annotations
@@ -13,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import QuadMesh
-from ..operators import gauss_rule
+from .mesh import QuadMesh
+from .operators import gauss_rule
 
 __all__ = ["Fragment", "cell_mean", "find_fragments"]
 
