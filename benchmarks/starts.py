@@ -1,10 +1,14 @@
-"""Which start reaches the lowest J, case by case (issue 11's case set).
+"""Which start reaches the lowest J, case by case (issue 11's case set), and what the
+non-local moves add.
 
-    python benchmarks/starts.py [--quick] [--json FILE]
+    python benchmarks/starts.py [--quick] [--json FILE] [--table]
 
 Every case is solved once per start (``continuation``, ``direct``, ``convex``,
-``homotopy``), each start alone in its own solve (``solver.starts = [name]``), so each
-start's J, pieces and time are its own. Cases: the heavy (ρ = 3e-5) and light (ρ = 3e-6)
+``homotopy``, ``coarse``), each start alone in its own solve (``solver.starts = [name]``, no moves:
+``solver.moves = 0``), so each start's J, pieces and time are its own; then twice with
+the four starts of the earlier default together, without the moves (``four starts``),
+and as a user runs it (``default``: the default starts of ``SolverSettings``, then the
+moves from the best, :mod:`percussion.solver.moves`), each with its wall time. Cases: the heavy (ρ = 3e-5) and light (ρ = 3e-6)
 falling bar on 200 × 10 at 1 to 50 m/s, the ring and the slab on coarse meshes
 (``--quick``: the heavy bar at three velocities). Prints one row per case: each start's J
 relative to the lowest, its pieces, the winner; writes the rows as JSON next to this
@@ -21,9 +25,15 @@ from pathlib import Path
 
 import percussion
 from percussion.output.report import summary
+from percussion.scenario.settings import STARTS, SolverSettings
 from percussion.solver import SolverFailure
 
-STARTS = ("continuation", "direct", "convex", "homotopy")
+FOUR = ("continuation", "direct", "convex", "homotopy")
+DEFAULTS = {
+    "four starts": [f"solver.starts={json.dumps(list(FOUR))}", "solver.moves=0"],  # the default before
+    "default": [f"solver.starts={json.dumps(list(SolverSettings().starts))}"],
+}
+COLUMNS = STARTS + tuple(DEFAULTS)
 
 BAR_VELOCITIES = (1.0, 3.125, 6.25, 9.375, 12.5, 25.0, 50.0)  # m/s
 
@@ -42,51 +52,80 @@ def cases(quick: bool) -> list[tuple[str, str, list[str]]]:
     return out
 
 
+def _solve(name: str, overrides: list[str]) -> dict:
+    scenario = percussion.load(name, overrides)
+    t0 = time.perf_counter()
+    try:
+        result = percussion.solve(scenario)
+    except SolverFailure as exc:
+        return {"failed": str(exc)}
+    s = summary(result)
+    return {
+        "objective": s["objective"],
+        "n_fragments": s["n_fragments"],
+        "regime": s["regime"]["regime"],
+        "converged": s["converged"],
+        "kkt_residual": s["kkt_residual"],
+        "start": s["start"],
+        "outer_iterations": s["iterations"],
+        "conic_iterations": s["conic_iterations"],
+        "moves_tried": s["moves"]["tried"],
+        "moves_accepted": s["moves"]["accepted"],
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+def _print_row(row: dict) -> None:
+    """One line of the table: each column's J relative to the lowest of the row."""
+    done = {k: v for k, v in row["starts"].items() if "objective" in v}
+    best = min(done, key=lambda k: done[k]["objective"]) if done else None
+    row["winner"] = best
+    cells = []
+    for start in COLUMNS:
+        v = row["starts"].get(start, {"failed": "not run"})
+        if "objective" not in v:
+            cells.append(f"{'failed':>22s}")
+            continue
+        gap = (v["objective"] - done[best]["objective"]) / abs(done[best]["objective"])
+        cells.append(f"{gap + 0.0:+10.2e} {v['n_fragments']:3d}p {v['wall_time_s']:5.1f}s")
+    print(f"{row['case']:28s} " + " ".join(cells) + f"  {best}", flush=True)
+
+
+def _at_lowest(row: dict, tolerance: float = 1e-9) -> bool:
+    """The default's J is the lowest of its row, to ``tolerance`` relative."""
+    values = [v["objective"] for v in row["starts"].values() if "objective" in v]
+    default = row["starts"]["default"].get("objective", float("inf"))
+    return default - min(values) <= tolerance * abs(min(values))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", default=str(Path(__file__).with_name("starts.json")))
+    ap.add_argument("--table", action="store_true", help="print the table of the --json file again, solving nothing")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, python {platform.python_version()}; J relative to the lowest of the row")
-    print(f"{'case':28s} " + " ".join(f"{s:>22s}" for s in STARTS) + "  winner")
-    rows = []
-    for label, name, overrides in cases(args.quick):
-        row = {"case": label, "scenario": name, "overrides": overrides, "starts": {}}
-        for start in STARTS:
-            scenario = percussion.load(name, overrides + [f'solver.starts=["{start}"]'])
-            t0 = time.perf_counter()
-            try:
-                result = percussion.solve(scenario)
-            except SolverFailure as exc:
-                row["starts"][start] = {"failed": str(exc)}
-                continue
-            s = summary(result)
-            row["starts"][start] = {
-                "objective": s["objective"],
-                "n_fragments": s["n_fragments"],
-                "regime": s["regime"]["regime"],
-                "converged": s["converged"],
-                "kkt_residual": s["kkt_residual"],
-                "outer_iterations": s["iterations"],
-                "conic_iterations": s["conic_iterations"],
-                "wall_time_s": time.perf_counter() - t0,
-            }
-        done = {k: v for k, v in row["starts"].items() if "objective" in v}
-        best = min(done, key=lambda k: done[k]["objective"]) if done else None
-        row["winner"] = best
-        cells = []
-        for start in STARTS:
-            v = row["starts"][start]
-            if "objective" not in v:
-                cells.append(f"{'failed':>22s}")
-                continue
-            gap = (v["objective"] - done[best]["objective"]) / abs(done[best]["objective"])
-            cells.append(f"{gap:+10.2e} {v['n_fragments']:3d}p {v['wall_time_s']:5.1f}s")
-        print(f"{label:28s} " + " ".join(cells) + f"  {best}", flush=True)
-        rows.append(row)
-    wins = {s: sum(r["winner"] == s for r in rows) for s in STARTS}
+    print(f"{'case':28s} " + " ".join(f"{s:>22s}" for s in COLUMNS) + "  winner")
+    if args.table:
+        rows = json.loads(Path(args.json).read_text())["rows"]
+        for row in rows:
+            _print_row(row)
+    else:
+        rows = []
+        for label, name, overrides in cases(args.quick):
+            row = {"case": label, "scenario": name, "overrides": overrides, "starts": {}}
+            for start in STARTS:
+                row["starts"][start] = _solve(name, overrides + [f'solver.starts=["{start}"]', "solver.moves=0"])
+            for label_, extra in DEFAULTS.items():
+                row["starts"][label_] = _solve(name, overrides + extra)
+            _print_row(row)
+            rows.append(row)
+    wins = {s: sum(r["winner"] == s for r in rows) for s in COLUMNS}
+    lowest = sum(_at_lowest(r) for r in rows)
+    print(f"default at the lowest J of its row (to 1e-9): {lowest} of {len(rows)}")
     print("wins:", wins)
-    Path(args.json).write_text(json.dumps({"rows": rows, "wins": wins}, indent=2) + "\n")
+    if not args.table:
+        Path(args.json).write_text(json.dumps({"rows": rows, "wins": wins, "default_lowest": lowest}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -144,6 +144,7 @@ def test_rigidified_is_a_rigid_motion_on_the_piece_and_keeps_the_clamps():
         ("solver.moves=-1", ["solver.moves", ">= 0"]),
         ("solver.move_floors=[1e-4, -1e-5]", ["solver.move_floors[1]", "> 0"]),
         ("solver.move_threshold=1.5", ["solver.move_threshold", "(0, 1)"]),
+        ('solver.coarse_starts=["direct", "coarse"]', ["solver.coarse_starts[1]", "not allowed"]),
     ],
 )
 def test_bad_move_settings_are_refused_by_name(override, words):

@@ -75,6 +75,27 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
     return beta_before, U_before
 
 
+def _coarse_problem(scenario: Scenario, problem):
+    """The problem on the mesh of twice the element size (:func:`percussion.mesh.coarser`)
+    for the ``coarse`` start, with the state before restricted onto it; ``None`` when there
+    is no coarser mesh or it does not resolve the scenario's boundary conditions."""
+    from .mesh import MeshError, coarser
+    from .transfer import interpolate
+
+    coarse = coarser(scenario)
+    if coarse is None:
+        return None
+    try:
+        mesh = build_mesh(coarse)
+        nodes = mesh.nodes
+        # (clipped: the shape functions sum to 1 only to rounding)
+        beta = np.clip(interpolate(problem.mesh, problem.beta_before, nodes), 0.0, 1.0)
+        U = interpolate(problem.mesh, problem.U_before.reshape(-1, 2), nodes)
+        return discretize(coarse, mesh=mesh, beta_before=beta, U_before=U)
+    except (MeshError, ScenarioError):
+        return None
+
+
 def solve(
     scenario: Scenario,
     restart: str | Path | Checkpoint | None = None,
@@ -99,6 +120,7 @@ def solve(
     if earlier is not None:
         beta_before, U_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
     problem = discretize(scenario, mesh=mesh, beta_before=beta_before, U_before=U_before)
+    coarse = _coarse_problem(scenario, problem) if "coarse" in scenario.solver.starts else None
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
@@ -112,6 +134,7 @@ def solve(
         checkpoint_path=checkpoint,
         scenario_dict=scenario_dict,
         progress=progress,
+        coarse=coarse,
     )
     return Result(
         scenario=scenario,

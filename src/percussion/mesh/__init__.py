@@ -8,7 +8,7 @@ percussions touch, and the check that they touch the body at all).
 """
 
 from .boundary import contact_nodes, nodes_on_segment, validate_against_mesh
-from .build import build_mesh, velocity_before
+from .build import build_mesh, coarser, velocity_before
 from .gmsh import annulus, annulus_divisions
 from .quad import MeshError, QuadMesh, from_arrays, read, rectangle
 
@@ -21,6 +21,7 @@ __all__ = [
     "annulus",
     "annulus_divisions",
     "build_mesh",
+    "coarser",
     "velocity_before",
     "nodes_on_segment",
     "contact_nodes",

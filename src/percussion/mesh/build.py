@@ -1,21 +1,23 @@
 """A scenario on its mesh: one job, to build the scenario's mesh and its nodal state before.
 
 Holds :func:`build_mesh` (the rectangle, the gmsh annulus or the mesh file that the
-scenario's ``[geometry]`` and ``[mesh]`` name) and :func:`velocity_before` (the rigid
+scenario's ``[geometry]`` and ``[mesh]`` name), :func:`coarser` (the mesh of twice the
+element size, for the solver's ``coarse`` start) and :func:`velocity_before` (the rigid
 velocity before the collision at the nodes).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ..scenario.model import Scenario, ScenarioError
+from ..scenario.model import MeshSpec, Scenario, ScenarioError
 from .gmsh import annulus
 from .quad import MeshError, QuadMesh, read, rectangle
 
-__all__ = ["build_mesh", "velocity_before"]
+__all__ = ["build_mesh", "coarser", "velocity_before"]
 
 
 def build_mesh(scenario: Scenario) -> QuadMesh:
@@ -35,6 +37,21 @@ def build_mesh(scenario: Scenario) -> QuadMesh:
         except MeshError as exc:
             raise MeshError(f"{scenario.source}: geometry.file = {g.file!r}: {exc}") from None
     raise ScenarioError(f"geometry.kind = {g.kind!r} is not supported (use 'rectangle', 'annulus' or 'mesh')")
+
+
+def coarser(scenario: Scenario) -> Scenario | None:
+    """The scenario on a mesh of twice the element size: a rectangle's ``nx // 2 × ny // 2``
+    cells (at least one each way), an annulus' ``2 × size``; ``None`` for a mesh file
+    (nothing to coarsen) and a rectangle of one cell each way."""
+    g = scenario.geometry
+    if g.kind == "rectangle":
+        nx, ny = scenario.mesh.divisions(g.length, g.height)
+        if nx < 2 and ny < 2:
+            return None
+        return replace(scenario, mesh=MeshSpec(nx=max(1, nx // 2), ny=max(1, ny // 2)))
+    if g.kind == "annulus":
+        return replace(scenario, mesh=MeshSpec(size=2.0 * scenario.mesh.size))
+    return None
 
 
 def velocity_before(scenario: Scenario, mesh: QuadMesh) -> np.ndarray:

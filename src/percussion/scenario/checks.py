@@ -189,6 +189,13 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
             f"solver.floor_min = {show(settings.floor_min)} is above solver.floor_start = "
             f"{show(settings.floor_start)}: the tangent floor falls from floor_start to floor_min",
         )
+    if "coarse" in settings.coarse_starts:
+        i = settings.coarse_starts.index("coarse")
+        raise ctx.error(
+            f"solver.coarse_starts[{i}]",
+            f"solver.coarse_starts[{i}] = \"coarse\" is not allowed: the coarse start's coarser problem is solved "
+            f"by the other starts",
+        )
     for i, floor in enumerate(settings.move_floors):
         if not floor > 0:
             raise ctx.error(

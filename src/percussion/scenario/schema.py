@@ -267,6 +267,7 @@ _SECTIONS: dict[str, _Section] = {
             "move_residual": _Key(_float, rule=_POSITIVE),
             "move_threshold": _Key(_float, rule=_OPEN_UNIT),
             "starts": _Key(_starts),
+            "coarse_starts": _Key(_starts),
             "velocity_solver": _Key(_velocity_solver),
             "interior_point": _Key(
                 None,

@@ -34,8 +34,11 @@ __all__ = [
 #: the convex problem first (``q = 1``, ``λ = 0``: no concave term), then the full
 #: problem at the final ``q`` from its solution, the tangent floor starting again at
 #: ``floor_start``; ``homotopy`` straight at the final ``q`` with the floor held at each
-#: level until ``J`` settles (graduated non-convexity: the floor smooths the concave term).
-STARTS = ("continuation", "direct", "convex", "homotopy")
+#: level until ``J`` settles (graduated non-convexity: the floor smooths the concave term);
+#: ``coarse`` the same problem on a mesh of twice the element size solved first (by the
+#: ``coarse_starts``), its solution prolonged onto this mesh, then straight at the final
+#: ``q`` from there.
+STARTS = ("continuation", "direct", "convex", "homotopy", "coarse")
 
 #: The solvers of a velocity step: ``interior-point`` (the structured method, Clarabel
 #: when it fails) or ``clarabel`` (the general conic solver for every step).
@@ -165,8 +168,10 @@ class SolverSettings:
     residual of a piece's rigid fit above which it counts as deforming (and a move sets it
     in rigid motion); ``move_threshold``: the cell mean of ``β`` above which a cell is
     sound (the pieces are the connected sound cells); ``starts``: the starting
-    paths (:data:`STARTS`, all four by default: each reaches the lowest ``J`` on some case
-    of ``benchmarks/starts.py``), the lowest ``J`` wins; ``velocity_solver``: one of
+    paths (of :data:`STARTS`; by default ``continuation`` and ``coarse``, the smallest set
+    that reaches the lowest ``J`` on the case set of ``benchmarks/starts.py``, with the
+    moves), the lowest ``J`` wins; ``coarse_starts``: the starts that solve the
+    coarser problem of the ``coarse`` start (any but ``coarse``); ``velocity_solver``: one of
     :data:`VELOCITY_SOLVERS`; ``interior_point``, ``clarabel``, ``damage``: the inner
     layers' settings."""
 
@@ -188,7 +193,8 @@ class SolverSettings:
     move_tolerance: float = 1e-5
     move_residual: float = 0.02
     move_threshold: float = 0.5
-    starts: tuple[str, ...] = STARTS
+    starts: tuple[str, ...] = ("continuation", "coarse")
+    coarse_starts: tuple[str, ...] = ("direct",)
     velocity_solver: str = "interior-point"
     interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)
     clarabel: ClarabelSettings = field(default_factory=ClarabelSettings)

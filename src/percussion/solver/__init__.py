@@ -9,7 +9,12 @@ one run of :func:`run_continuation`:
 * ``"convex"`` — the problem without the concave term (``λ = 0``) at ``q = 1`` first,
   then the full problem at the material's ``q`` from its solution, the tangent floor
   started again;
-* ``"homotopy"`` — as ``"direct"``, the floor held at each level until ``J`` settles.
+* ``"homotopy"`` — as ``"direct"``, the floor held at each level until ``J`` settles;
+* ``"coarse"`` — the problem on a mesh of twice the element size first (solved by the
+  ``coarse_starts``, by default ``"direct"``, without moves), its solution prolonged onto this
+  mesh (:func:`percussion.transfer.interpolate`), then as ``"direct"`` from there; it
+  runs only when the caller gives the coarse problem (``percussion.solve`` does, for a
+  rectangle or an annulus; alone without one, it is ``"direct"``).
 
 From the end of the start with the lowest ``J``, non-local moves (:mod:`.moves`: a
 deforming piece set in rigid motion, then a local solve) look for a lower stationary
@@ -33,9 +38,12 @@ import queue as queue_module
 import signal
 import sys
 import threading
+import time
 import traceback
 from dataclasses import asdict, replace
 from typing import Callable
+
+import numpy as np
 
 from threadpoolctl import threadpool_limits
 
@@ -44,6 +52,7 @@ from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
 from .kernel_sets import preload_kernels
+from ..transfer import interpolate
 from .moves import MoveKind, MoveRecord, polish
 from .report import StartReport, describe_degraded
 from ..scenario.settings import STARTS, SolverSettings
@@ -73,6 +82,8 @@ def start_state(name: str, state: SolverState, q_path: tuple[float, ...]) -> Sol
         return replace(state, q_path=(1.0, q_path[-1]), convex_stages=1)
     if name == "homotopy":
         return replace(state, q_path=(q_path[-1],), hold_floor=True)
+    if name == "coarse":
+        return replace(state, q_path=(q_path[-1],), from_coarse=True)
     raise ValueError(f"unknown start {name!r}; known starts: {', '.join(STARTS)}")
 
 
@@ -89,6 +100,7 @@ def solve_problem(
     scenario_dict: dict | None = None,
     progress: Callable[[dict], None] | None = None,
     workers: int | None = None,
+    coarse: DiscreteProblem | None = None,
 ) -> tuple[SolveOutput, list[SolveOutput], dict[str, str]]:
     """Run every start (``starts``, default ``settings.starts``) or resume from
     ``restart``; return the best, all the finished ones, and the failure message of each
@@ -113,6 +125,9 @@ def solve_problem(
         names.remove("direct")  # the same path twice
     if problem.material.lam == 0 and "homotopy" in names and ({"direct", "continuation"} & set(names)):
         names.remove("homotopy")  # without the concave term the floor does nothing: 'direct' again
+    if coarse is None and "coarse" in names:
+        names.remove("coarse")  # no coarser mesh given
+        names = names or ["direct"]  # what the coarse start is without its coarse solve
     blank = initial_state(problem, settings)
     for s in names:
         start_state(s, blank, q_path)
@@ -169,9 +184,9 @@ def solve_problem(
     # a daemonic process (a multiprocessing pool's worker, say) may not start processes
     if workers == 1 or len(todo) <= 1 or multiprocessing.current_process().daemon:
         for name in todo:
-            _run_start(name, problem, settings, plan[name], lambda *event: handle(*event))
+            _run_start(name, problem, settings, plan[name], lambda *event: handle(*event), coarse)
     else:
-        _run_in_processes(todo, problem, settings, plan, handle)
+        _run_in_processes(todo, problem, settings, plan, handle, coarse)
     outputs = [finished[n] for n in names if n in finished]
     if not outputs:
         raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
@@ -191,12 +206,30 @@ def solve_problem(
     return best, outputs, failures
 
 
-def _run_start(name: str, problem, settings: SolverSettings, state: SolverState, emit) -> None:
+def _from_coarse(problem: DiscreteProblem, settings: SolverSettings, state: SolverState, coarse: DiscreteProblem) -> SolverState:
+    """The ``coarse`` start's state: the coarse problem solved by the starts
+    ``settings.coarse_starts`` (one after the other, no moves; by default ``direct``
+    alone, a quarter of the cost of one start on a rectangle), its ``U+, β+`` prolonged
+    onto ``problem``'s nodes (``β`` within ``[0, β-]``, the clamped degrees of freedom at
+    zero)."""
+    t0 = time.perf_counter()
+    best, _, _ = solve_problem(coarse, replace(settings, starts=settings.coarse_starts, moves=0), workers=1)
+    nodes = problem.mesh.nodes
+    U = interpolate(coarse.mesh, best.U.reshape(-1, 2), nodes).ravel()
+    U[problem.clamped_dofs] = 0.0
+    beta = np.clip(interpolate(coarse.mesh, best.beta, nodes), 0.0, problem.beta_before)
+    # the start's wall time counts the coarse solve
+    return replace(state, U=U, beta=beta, from_coarse=False, elapsed_s=time.perf_counter() - t0)
+
+
+def _run_start(name: str, problem, settings: SolverSettings, state: SolverState, emit, coarse=None) -> None:
     """Run one start, reporting through ``emit(kind, name, payload)``. BLAS runs on one
     thread: its products are small, and the result must not depend on the number of
     cores (a threaded BLAS sums in another order)."""
     try:
         with threadpool_limits(limits=1, user_api="blas"):
+            if state.from_coarse:
+                state = _from_coarse(problem, settings, state, coarse)
             out = run_continuation(
                 problem,
                 settings,
@@ -224,7 +257,7 @@ def _die_with_parent() -> None:
         pass  # the parent check in emit() remains
 
 
-def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int) -> None:
+def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int, coarse=None) -> None:
     """Body of a worker process: one start, its events sent to the parent (``parent``, the
     process id of the parent when it started the worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
@@ -238,12 +271,12 @@ def _worker(name: str, problem, settings: SolverSettings, state: SolverState, ev
         events.put((kind, name, payload))
 
     try:
-        _run_start(name, problem, settings, state, emit)
+        _run_start(name, problem, settings, state, emit, coarse)
     except BaseException:  # a defect: its traceback goes to the parent
         events.put(("error", name, traceback.format_exc()))
 
 
-def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle) -> None:
+def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle, coarse=None) -> None:
     """One worker process per start; this process handles their events until all end.
     On Ctrl-C (or any exception here) the workers are terminated: the checkpoint holds
     the last state each one reported."""
@@ -252,7 +285,14 @@ def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle) -> 
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
         preload_kernels(settings.interior_point)  # once here, not once per worker
     events = ctx.Queue()
-    procs = {name: ctx.Process(target=_worker, args=(name, problem, settings, plan[name], events, os.getpid()), daemon=True) for name in todo}
+    procs = {
+        name: ctx.Process(
+            target=_worker,
+            args=(name, problem, settings, plan[name], events, os.getpid(), coarse if name == "coarse" else None),
+            daemon=True,
+        )
+        for name in todo
+    }
     for proc in procs.values():
         proc.start()
     pending = set(todo)

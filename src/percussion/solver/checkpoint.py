@@ -34,7 +34,9 @@ class SolverState:
     How the start runs: the first ``convex_stages`` stages solve the convex problem
     (``λ = 0``: no concave term), and the floor is reset to ``floor_start`` when the first
     full stage begins; with ``hold_floor`` the floor is lowered only once ``J`` has settled
-    at the present one (``floor_iterations`` counts the iterations made there)."""
+    at the present one (``floor_iterations`` counts the iterations made there); with
+    ``from_coarse`` the run begins by solving the coarser problem and prolonging its
+    solution (the ``coarse`` start; cleared once that is done)."""
 
     U: np.ndarray
     beta: np.ndarray
@@ -44,6 +46,7 @@ class SolverState:
     floor: float = 0.0
     convex_stages: int = 0
     hold_floor: bool = False
+    from_coarse: bool = False  # the coarse start before its coarse solve: U, β still to come
     floor_iterations: int = 0
     objective_previous: float = float("inf")
     stage_done: bool = False
