@@ -33,7 +33,10 @@ def load(source: str | Path, overrides=()) -> Scenario:
 
 def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_before):
     """``β+`` (and, with ``from_velocity``, ``U+``) of an earlier run's ``result.vtu`` as
-    the state before this collision; the earlier mesh must be this one."""
+    the state before this collision; the earlier mesh must be this one. With a
+    ``[thermal]`` table, also the temperature before: the earlier ``T_plus`` cell field
+    when the result has one (then ``thermal.temperature_before`` must not be given), else
+    None (the uniform ``thermal.temperature_before``)."""
     from .mesh import MeshError
     from .output.vtu import read_vtu
 
@@ -49,7 +52,7 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
     said = io.StringIO()
     try:  # meshio prints and exits on some files it cannot parse: keep both in the message
         with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
-            earlier, points, _ = read_vtu(path)
+            earlier, points, cell_fields = read_vtu(path)
     except (MeshError, OSError, ValueError, meshio.ReadError, SystemExit) as exc:
         detail = " ".join(said.getvalue().split()).removeprefix("Error: ")
         detail = detail if isinstance(exc, SystemExit) else f"{exc}" + (f" ({detail})" if detail else "")
@@ -72,7 +75,19 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
         beta_before = np.clip(points["beta_plus"], 0.0, 1.0)
     if U_before is None and scenario.before.from_velocity:
         U_before = points["U_plus"]
-    return beta_before, U_before
+    T_before = None
+    thermal = scenario.thermal
+    if thermal is not None and "T_plus" in cell_fields:  # successive collisions: the temperature carries over
+        if thermal.temperature_before is not None:
+            raise ScenarioError(
+                f"{where}: thermal.temperature_before = {thermal.temperature_before:g} and the earlier result's "
+                f"T_plus are both given: the temperature before is the earlier result's T_plus; remove "
+                f"thermal.temperature_before"
+            )
+        T_before = np.asarray(cell_fields["T_plus"], dtype=float)
+        if T_before.shape != (mesh.n_cells,) or not np.all(np.isfinite(T_before)) or np.any(T_before <= 0):
+            raise ScenarioError(f"{where}: the earlier result's T_plus is not a cell field of absolute temperatures")
+    return beta_before, U_before, T_before
 
 
 def solve(
@@ -96,8 +111,9 @@ def solve(
     """
     mesh = build_mesh(scenario)
     earlier = scenario.result_before_path()
+    T_before = None
     if earlier is not None:
-        beta_before, U_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
+        beta_before, U_before, T_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
     problem = discretize(scenario, mesh=mesh, beta_before=beta_before, U_before=U_before)
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
@@ -144,4 +160,5 @@ def solve(
         + [{"name": name, "failed": message} for name, message in failures.items()],
         start=best.name,
         start_states={o.name: (o.U, o.beta) for o in outputs},
+        T_before=T_before,
     )

@@ -38,6 +38,9 @@ class Result:
     start: str = ""  # the start that gave the lowest J
     # (U, β) where each finished start ended, by name: the other stationary points found
     start_states: dict = field(default_factory=dict)
+    # ([thermal] only) the cell temperature before the collision (K) carried from an earlier
+    # result's T_plus (before.from); None: the scenario's uniform thermal.temperature_before
+    T_before: np.ndarray | None = None
 
     def at_start(self, name: str) -> "Result":
         """This result with ``U+, β+`` (and so ``J``, fragments, regime) of the start ``name``

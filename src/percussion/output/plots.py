@@ -42,6 +42,7 @@ __all__ = [
     "plot_fragments",
     "plot_lines",
     "plot_nodal",
+    "plot_temperature",
     "plot_velocity",
     "piece_labels",
     "reference_speed",
@@ -221,6 +222,28 @@ def plot_damage(path: str | Path, mesh: QuadMesh, beta: np.ndarray, title: str,
     """Damage map: β+ on ``RdYlBu`` over [0, 1] (red = broken, blue = sound)."""
     return plot_nodal(path, mesh, beta, title, DAMAGE_LABEL, cmap="RdYlBu", vmin=0.0, vmax=1.0,
                       conditions=conditions)
+
+
+def plot_temperature(path: str | Path, mesh: QuadMesh, T_rise: np.ndarray, title: str, hottest: int,
+                     conditions: Conditions = NO_CONDITIONS, label: str = "T+ − T- (K)") -> Path:
+    """The temperature rise ``T+ − T-`` per cell (K) on ``inferno`` from 0 (black) to the
+    largest rise (light yellow), the ``hottest`` cell ringed with its rise and position."""
+    T_rise = _check(T_rise, mesh.n_cells, "cell")
+    fig, ax, wide, handles = _figure(mesh, title, conditions)
+    quads = PolyCollection(mesh.nodes[mesh.cells], array=T_rise, cmap="inferno", edgecolors="face", linewidths=0.2)
+    quads.set_clim(0.0, max(float(T_rise.max()), 1e-300))
+    ax.add_collection(quads)
+    _colorbar(fig, ax, quads, label, wide)
+    x, y = mesh.cell_centroids[hottest]
+    ax.plot([x], [y], marker="o", markersize=9, markerfacecolor="none", markeredgecolor="cyan", markeredgewidth=1.5,
+            zorder=6)
+    lo, hi = mesh.bounding_box
+    right = x <= 0.5 * float(lo[0] + hi[0])
+    ax.annotate(f"hottest: +{T_rise[hottest]:.3g} K at ({x:.0f}, {y:.0f}) mm", (x, y), textcoords="offset points",
+                xytext=(8 if right else -8, 8), ha="left" if right else "right", fontsize=8, zorder=7,
+                bbox=dict(boxstyle="round,pad=0.2", facecolor="white", edgecolor="none", alpha=0.8))
+    _conditions_legend(fig, ax, handles, wide)
+    return _save(fig, path)
 
 
 def _arrow_cells(mesh: QuadMesh) -> tuple[np.ndarray, float]:

@@ -18,17 +18,19 @@ from ..post.energy import energy_balance
 from ..post.fragments import cell_mean, find_fragments
 from ..post.lines import default_heights, lines_csv_text, sample_lines
 from ..post.regime import OPENING, classify, fragment_motions
+from ..post.thermal import Temperature, temperature, thermal_summary
 from ..result import Result
 from ..scenario import to_dict
 from ..solver.report import describe_degraded
 from .files import atomic_write_text
 from .units import units_block
 from .conditions import Conditions
-from .plots import plot_damage, plot_divergence, plot_fragments, plot_lines, plot_velocity
+from .plots import plot_damage, plot_divergence, plot_fragments, plot_lines, plot_temperature, plot_velocity
 from .vtu import write_vtu
 
 __all__ = [
     "summary",
+    "temperature_of",
     "degraded_steps",
     "minima",
     "ambiguity",
@@ -62,6 +64,7 @@ OUTPUT_FILES = (
     "fragments.png",
     "lines.csv",
     "lines.png",
+    "temperature.png",  # [thermal] only
 )
 
 
@@ -249,10 +252,22 @@ def ambiguity(points: list[dict]) -> str:
     )
 
 
-def summary(result: Result, fragments=None) -> dict:
+def temperature_of(result: Result) -> Temperature | None:
+    """The temperature after the collision (:func:`percussion.post.thermal.temperature`)
+    when the scenario has a ``[thermal]`` table, None otherwise; ``T-`` is the earlier
+    result's ``T_plus`` when the run carried it over (``result.T_before``)."""
+    if result.scenario.thermal is None:
+        return None
+    return temperature(result, result.scenario.thermal, result.T_before)
+
+
+def summary(result: Result, fragments=None, temp: Temperature | None = None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
-    :func:`find_fragments` when the caller has them already. ``units`` names the unit of
-    every number (:mod:`percussion.output.units`)."""
+    :func:`find_fragments` and ``temp`` by :func:`temperature_of` when the caller has them
+    already. ``units`` names the unit of every number (:mod:`percussion.output.units`).
+    With a ``[thermal]`` table it has ``thermal`` (:func:`thermal_summary`), else not."""
+    if temp is None:
+        temp = temperature_of(result)
     if fragments is None:
         fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
     sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
@@ -260,7 +275,7 @@ def summary(result: Result, fragments=None) -> dict:
     violation = result.constraint_violation
     found = minima(result, fragments)
     almost, steps = almost_solved_steps(result)
-    return {
+    data = {
         "scenario": result.scenario.name,
         "units": units_block(),
         "mesh": {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h},
@@ -296,6 +311,9 @@ def summary(result: Result, fragments=None) -> dict:
         "regime": regime(result),
         "warnings": list(result.problem.warnings),
     }
+    if temp is not None:
+        data["thermal"] = thermal_summary(result, temp, damaged_below=FRAGMENT_THRESHOLD)
+    return data
 
 
 def _finite(obj):
@@ -338,11 +356,14 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
     """Write ``summary.json``, ``result.vtu``, ``lines.csv`` (``U+`` along the horizontal
     lines ``y = line_heights``, default 1/4 and 3/4 of the height of the body's bounding
     box) and the PNG pictures (``damage``, ``velocity``, ``divergence``, ``fragments``,
-    ``lines``) to ``out_dir``; return the summary and the written paths."""
+    ``lines``; ``temperature`` and the cell fields ``T_plus``, ``T_rise`` with a
+    ``[thermal]`` table) to ``out_dir``; return the summary and the written paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fragments, fragment_id = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
-    data = _finite(summary(result, fragments))
+    temp = temperature_of(result)
+    data = _finite(summary(result, fragments, temp))
+    thermal_fields = {} if temp is None else {"T_plus": temp.T_plus, "T_rise": temp.T_rise}
     pressure = result.pressure
     contact = np.zeros(result.mesh.n_nodes)
     np.add.at(contact, result.problem.contact_nodes, result.contact_reaction)
@@ -361,6 +382,7 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
             "strain_rate_norm": result.strain_rate_norm,
             "pressure": pressure,
             "fragment_id": fragment_id,
+            **thermal_fields,
         },
         field_data=vtu_field_data(data),
     )
@@ -392,5 +414,14 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
         "lines_csv": out / "lines.csv",
         "lines": plot_lines(out / "lines.png", x, along, heights, f"Velocity along horizontal lines — {tag}"),
     }
+    if temp is not None:
+        before = data["thermal"]["T_before"]
+        shown = (f"T- = {before['max']:.5g} K" if before["max"] == before["min"]
+                 else f"T- from {before['min']:.5g} to {before['max']:.5g} K")
+        paths["temperature"] = plot_temperature(
+            out / "temperature.png", result.mesh, temp.T_rise,
+            f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity:.3g} mm²/(s² K)) — {tag}",
+            data["thermal"]["hottest"]["cell"], conditions=drawn, label=f"T+ − T- (K), {shown}",
+        )
     atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
     return {"summary": data, "paths": paths}

@@ -7,6 +7,9 @@ kinetic energies, the dissipations) are N·mm per mm of depth, an applied percus
 :func:`percussion.operators.facet_load`) is an impulse per mm of boundary per mm of
 depth, N·s/mm², and its total ``impulse`` N·s per mm of depth. Percussion stresses and
 pressures (the multipliers of eq. 18 and 22) are N·s/mm², nodal contact reactions N·s/mm.
+Temperatures are K; the heat capacity ``C`` of ``[thermal]`` is mm²/(s²·K) (with ``ρ`` in
+N·s²/mm⁴ = tonne/mm³, ``ρC`` is N/(mm²·K), an energy per volume per K):
+``C[mm²/(s²·K)] = 1e6 × C[J/(kg·K)]`` (``docs/thermal.md``).
 
 :data:`UNITS` maps summary paths to unit strings (ASCII: ``*`` for the product,
 ``^`` for powers): a path is a chain of keys joined by ``.``, ``[]`` for "each element
@@ -26,6 +29,7 @@ SYSTEM = (
 
 ENERGY = "N*mm per mm of depth"
 SPEED = "mm/s"
+HEAT_CAPACITY = "mm^2/(s^2*K) (= 1e6 x J/(kg*K))"
 
 UNITS: dict[str, str] = {
     # the body and the run
@@ -101,6 +105,28 @@ UNITS: dict[str, str] = {
     "regime.zones[].boundary_stretches": "1",
     "regime.zones[].centroid": "mm",
     "regime.zones[].mean_div_U_plus": "1/s",
+    # the temperature after the collision ([thermal] only; docs/thermal.md)
+    "thermal.heat_capacity": HEAT_CAPACITY,
+    "thermal.contact_share": "1",
+    "thermal.T_before.*": "K",
+    "thermal.T_plus.*": "K",
+    "thermal.T_rise.*": "K",
+    "thermal.hottest.cell": "1 (cell index)",
+    "thermal.hottest.centroid": "mm",
+    "thermal.hottest.T_rise": "K",
+    "thermal.hottest.T_plus": "K",
+    "thermal.hottest.*": "1",
+    "thermal.hot_region.fraction_of_max": "1",
+    "thermal.hot_region.n_cells": "1",
+    "thermal.hot_region.area": "mm^2",
+    "thermal.hot_region.bounding_box": "mm",
+    "thermal.hot_region.centroid": "mm",
+    "thermal.hot_region.*": "1",
+    "thermal.heat.*": ENERGY,
+    "thermal.heat.volume_parts.*": ENERGY,
+    "thermal.stored_energy_change.*": ENERGY,
+    "thermal.check.*": ENERGY,
+    "thermal.check.relative_discrepancy": "1",
     # the scenario (parameters: the resolved TOML)
     "parameters.geometry.*": "mm",
     "parameters.mesh.nx": "1",
@@ -127,6 +153,9 @@ UNITS: dict[str, str] = {
     "parameters.before.angular_velocity": "rad/s",
     "parameters.before.damage": "1",
     "parameters.solver.*": "1",
+    "parameters.thermal.heat_capacity": HEAT_CAPACITY,
+    "parameters.thermal.temperature_before": "K",
+    "parameters.thermal.contact_share": "1",
     "parameters.solver.interior_point.*": "1",
     "parameters.solver.clarabel.*": "1",
     "parameters.solver.damage.*": "1",
@@ -143,6 +172,8 @@ FIELD_UNITS: dict[str, str] = {
     "strain_rate_norm": "1/s",
     "pressure": "N*s/mm^2",
     "fragment_id": "1",
+    "T_plus": "K",
+    "T_rise": "K (T_plus - T_before)",
 }
 
 

@@ -1,4 +1,5 @@
-"""Scenarios (stage 1 of the data flow): geometry, material, obstacles, state before.
+"""Scenarios (stage 1 of the data flow): geometry, material, obstacles, state before
+(and, optionally, ``[thermal]``).
 
 A scenario is plain data, read from TOML (``percussion/scenarios/*.toml`` are the
 built-ins) by :func:`load`, or from a dict by :func:`from_dict`. Every key and value is
@@ -26,6 +27,7 @@ from .model import (
     Percussion,
     Scenario,
     ScenarioError,
+    Thermal,
 )
 from .settings import ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 from .toml_io import load, to_dict, to_toml
@@ -39,6 +41,7 @@ __all__ = [
     "Clamp",
     "Percussion",
     "Before",
+    "Thermal",
     "SolverSettings",
     "InteriorPointSettings",
     "ClarabelSettings",

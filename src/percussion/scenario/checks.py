@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .messages import _Context, _join, _leaf, _suggest, _type_name, show
-from .model import Before, Geometry, Material, MeshSpec, Scenario
+from .model import Before, Geometry, Material, MeshSpec, Scenario, Thermal
 from .settings import SolverSettings
 from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _string, _wrong_type
 
@@ -61,6 +61,8 @@ def _read_section(ctx: _Context, name: str, data: dict) -> Any:
         return tuple(section.cls(**_read_table(ctx, f"{name}[{i}]", t, section)) for i, t in enumerate(raw))
     if name not in data and section.required:
         raise ctx.error(name, f"{name} is missing: the scenario needs a [{name}] table")
+    if name not in data and section.optional:
+        return None
     return _read_table(ctx, name, data.get(name, {}), section)
 
 
@@ -189,6 +191,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
             f"solver.floor_min = {show(settings.floor_min)} is above solver.floor_start = "
             f"{show(settings.floor_start)}: the tangent floor falls from floor_start to floor_min",
         )
+    thermal = parts["thermal"]
     return Scenario(
         name=name,
         geometry=geometry,
@@ -199,6 +202,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
         percussions=parts["percussions"],
         before=Before(**parts["before"]),
         solver=settings,
+        thermal=None if thermal is None else Thermal(**thermal),
         base_dir=base_dir,
         source=ctx.source,
     )

@@ -2,7 +2,7 @@
 
 Holds :class:`ScenarioError` and the frozen data classes :class:`Geometry`,
 :class:`MeshSpec`, :class:`Material`, :class:`Obstacle`, :class:`Clamp`,
-:class:`Percussion`, :class:`Before` and :class:`Scenario` (whose ``solver`` is the
+:class:`Percussion`, :class:`Before`, :class:`Thermal` and :class:`Scenario` (whose ``solver`` is the
 :class:`~.settings.SolverSettings` of :mod:`.settings`). Nothing here reads a file or
 knows a mesh. Units are the paper's: N, mm, s (velocities in mm/s).
 """
@@ -25,6 +25,7 @@ __all__ = [
     "Clamp",
     "Percussion",
     "Before",
+    "Thermal",
     "Scenario",
 ]
 
@@ -147,9 +148,37 @@ class Before:
 
 
 @dataclass(frozen=True)
+class Thermal:
+    """The optional ``[thermal]`` table: the temperature after the collision from the
+    dissipated work (``docs/thermal.md``), ``T+ = T- + q / (rho heat_capacity)`` per cell
+    with ``q`` the heat per unit volume of the cell.
+
+    ``heat_capacity``: the specific heat capacity ``C`` in mm²/(s²·K) (N·mm per tonne per
+    K, with ``rho`` in N·s²/mm⁴ = tonne/mm³): ``C[mm²/(s²·K)] = 1e6 × C[J/(kg·K)]``
+    (concrete, 880 J/(kg·K): 8.8e8); ``temperature_before``: the uniform temperature
+    ``T-`` before the collision, K (None: :data:`DEFAULT_TEMPERATURE`, or the earlier
+    result's ``T_plus`` with ``before.from``); ``contact_share``: the share of the heat
+    dissipated at the contacts that enters the body, in [0, 1] (the rest goes into the
+    obstacles)."""
+
+    heat_capacity: float
+    temperature_before: float | None = None
+    contact_share: float = 0.5
+
+    #: ``T-`` (K) when neither ``temperature_before`` nor an earlier result gives it: 20 °C
+    DEFAULT_TEMPERATURE = 293.15
+
+    @property
+    def uniform_temperature_before(self) -> float:
+        """``temperature_before``, or :data:`DEFAULT_TEMPERATURE` when not given."""
+        return self.DEFAULT_TEMPERATURE if self.temperature_before is None else self.temperature_before
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A checked scenario: the body, its mesh, its material, what stops or strikes it,
-    its state before the collision and the solver settings."""
+    its state before the collision, the solver settings and, optionally, the
+    ``[thermal]`` table (None: no temperature computed)."""
 
     name: str
     geometry: Geometry
@@ -160,6 +189,7 @@ class Scenario:
     percussions: tuple[Percussion, ...] = ()
     before: Before = field(default_factory=Before)
     solver: SolverSettings = field(default_factory=SolverSettings)
+    thermal: Thermal | None = None
     base_dir: Path | None = None  # folder of the TOML file, for relative paths
     source: str = field(default="<dict>", compare=False)  # file name, for messages
 

@@ -28,6 +28,7 @@ from .model import (
     Percussion,
     ScenarioError,
     Segment,
+    Thermal,
 )
 from .settings import KERNELS, STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 
@@ -158,6 +159,7 @@ _AT_LEAST_ONE: _Rule = (lambda v: v >= 1, "must be >= 1")
 _OPEN_UNIT: _Rule = (lambda v: 0 < v < 1, "must be in (0, 1)")
 _CLOSED_UNIT: _Rule = (lambda v: 0 <= v <= 1, "must be in [0, 1]")
 _EXPONENT_Q: _Rule = (lambda v: 1 <= v <= 2, "must be in [1, 2]")
+_ABSOLUTE: _Rule = (lambda v: v > 0, "must be > 0 (an absolute temperature, in K)")
 
 
 @dataclass(frozen=True)
@@ -174,12 +176,15 @@ class _Key:
 
 @dataclass(frozen=True)
 class _Section:
-    """A TOML table (``[name]``) or array of tables (``[[name]]``) and its data class."""
+    """A TOML table (``[name]``) or array of tables (``[[name]]``) and its data class;
+    an ``optional`` table that is absent is None in the scenario (no default object) and
+    is left out of ``to_dict``."""
 
     cls: type
     keys: dict[str, _Key]
     array: bool = False
     required: bool = False
+    optional: bool = False
 
 
 _SECTIONS: dict[str, _Section] = {
@@ -308,6 +313,16 @@ _SECTIONS: dict[str, _Section] = {
                 ),
             ),
         },
+    ),
+    # the temperature after the collision (docs/thermal.md); absent: none computed
+    "thermal": _Section(
+        Thermal,
+        {
+            "heat_capacity": _Key(_float, True, _POSITIVE),  # C, mm^2/(s^2 K) = 1e6 x J/(kg K)
+            "temperature_before": _Key(_float, rule=_ABSOLUTE),  # T-, K (absolute)
+            "contact_share": _Key(_float, rule=_CLOSED_UNIT),
+        },
+        optional=True,
     ),
 }
 _TOP_KEYS = ["name", *_SECTIONS]

@@ -84,6 +84,8 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
     out: dict[str, Any] = {"name": scenario.name}
     for name, section in _SECTIONS.items():
         value = getattr(scenario, name)
+        if value is None and section.optional:  # an absent optional table ([thermal]) stays absent
+            continue
         out[name] = [_section_dict(v, section) for v in value] if section.array else _section_dict(value, section)
     if scenario.before.from_result is not None:  # the damage before is the earlier result's
         out["before"].pop("damage", None)
