@@ -11,4 +11,7 @@ from .result import Result
 from .scenario import Scenario, ScenarioError
 
 __version__ = "0.1.0"
-__all__ = ["load", "solve", "Result", "Scenario", "ScenarioError", "__version__"]
+
+from .studies import sweep  # noqa: E402  (studies sit on top of everything, __version__ included)
+
+__all__ = ["load", "solve", "sweep", "Result", "Scenario", "ScenarioError", "__version__"]

@@ -1,4 +1,4 @@
-"""Command line: ``percussion run | scenarios | show``.
+"""Command line: ``percussion run | sweep | scenarios | show``.
 
 stdout carries only the result line of a run (and the output of ``scenarios``, ``show``);
 progress (``percussion.progress``), warnings and errors go to stderr.
@@ -76,10 +76,80 @@ def _parser() -> argparse.ArgumentParser:
         help="a log line per outer iteration on stderr (default: one updating line when stderr is a terminal, "
         "nothing otherwise)",
     )
+    _sweep_parser(sub)
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
     return p
+
+
+_SWEEP_HELP = """\
+Run every combination of the --vary values as one case (`percussion run` each, on Dask)
+and write to DIR (default results/<name>-sweep/):
+  <case>/           the outputs of `percussion run` for that case, and case.json (its
+                    values, exit code, status, message, wall time, Dask worker)
+  sweep.csv/.json   one row per case: the varied values, status, exit code, message,
+                    converged, J, KKT, pieces, regime, kinetic energy before/after,
+                    damaged area fraction, per obstacle the mean normal velocity of the
+                    pieces touching it and their motion, wall time, folder
+  regime_map.png    one varied key: the damage fields stacked in order of the value;
+                    two keys: a grid coloured by regime, annotated with the pieces
+Finished cases are never run again: the same command after an interruption runs the
+missing ones only; other values into the same DIR add cases. Exit codes: 0 all
+converged, 2 bad input (nothing ran), 3 some not converged, 4 some failed, 130
+interrupted. See docs/sweep.md.
+"""
+
+
+def _sweep_parser(sub) -> None:
+    sw = sub.add_parser(
+        "sweep", help="run a scenario over combinations of values (Dask)", description=_SWEEP_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sw.add_argument("scenario", help="built-in name or TOML file")
+    sw.add_argument(
+        "--vary", metavar="'KEY=V1;V2;...'", action="append", default=[],
+        help="a key and its values (TOML, separated by ';'), e.g. --vary 'material.rho=3e-5;3e-6' (repeatable: "
+        "every combination is one case)",
+    )
+    sw.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                    help="override a key in every case, as for run (repeatable)")
+    sw.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local Dask cluster (default: one per 4 cores, at least 1)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="an existing Dask scheduler, e.g. tcp://host:8786, instead of a local cluster")
+    sw.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>-sweep/)")
+    sw.add_argument("--quiet", action="store_true", help="no progress, no notes (warnings and errors only)")
+    sw.add_argument("--progress", action="store_true",
+                    help="a log line per finished case on stderr (default: one updating line on a terminal, "
+                    "log lines otherwise)")
+
+
+def _sweep(args) -> int:
+    from .studies import SweepError, sweep
+
+    say = None if args.quiet else (lambda text: print(f"percussion: {text}", file=sys.stderr, flush=True))
+    mode = None if args.quiet else "log" if args.progress or not sys.stderr.isatty() else "live"
+    try:
+        table = sweep(args.scenario, args.vary, args.set, out=args.out, workers=args.workers,
+                      scheduler=args.scheduler, progress=mode, say=say)
+    except SweepError as exc:
+        print(f"percussion: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("\npercussion: sweep interrupted; the finished cases are kept, run the same command again to "
+              "finish the others", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    for name in table.failed:
+        row = next(r for r in table.rows if r["folder"] == name)
+        print(f"percussion: case {name} failed: {row['message']}", file=sys.stderr)
+    picture = f", regime map {table.picture.name}" if table.picture else ""
+    print(
+        f"percussion: sweep: {len(table.cases)} case(s): {len(table.ran)} run now, {len(table.kept)} done before, "
+        f"{len(table.failed)} failed, {len(table.not_converged)} not converged; table sweep.csv, sweep.json"
+        f"{picture} in {table.out}/"
+    )
+    return table.exit_code
 
 
 def _progress(args, q_path):
@@ -184,6 +254,8 @@ def main(argv=None) -> int:
         if args.command == "show":
             print(builtin_text(args.name), end="")
             return EXIT_OK
+        if args.command == "sweep":
+            return _sweep(args)
         return _run(args)
     except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
