@@ -420,7 +420,7 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
                  else f"T- from {before['min']:.5g} to {before['max']:.5g} K")
         paths["temperature"] = plot_temperature(
             out / "temperature.png", result.mesh, temp.T_rise,
-            f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity:.3g} mm²/(s² K)) — {tag}",
+            f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity / 1e6:.4g} J/(kg K)) — {tag}",
             data["thermal"]["hottest"]["cell"], conditions=drawn, label=f"T+ − T- (K), {shown}",
         )
     atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
