@@ -13,10 +13,11 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   the reaction of ``β ≥ 0`` left out; its ``−0.5`` as ``+0.5``; the ``(k/2)|grad[β]|²``
   term times 2 (on the slab, where ``k`` counts);
   ``stress_work`` without the Gauss weights: test_heat_balances_the_dissipated_energy.
-- ``post.thermal._contact_heat``: the reaction work left out, the off-diagonal facet mass
-  term left out: test_heat_balances_the_dissipated_energy and
-  test_a_rigid_rebound_heats_only_the_contacts; the contact heat put on cell 0:
-  test_a_rigid_rebound_heats_only_the_contacts.
+- ``post.thermal._contact_heat``: the reaction work left out:
+  test_a_heavy_block_that_stops_turns_its_kinetic_energy_into_contact_heat (the bar and
+  the light bar rebound: ``r_N = 0``); the off-diagonal facet mass term left out:
+  test_heat_balances_the_dissipated_energy and test_a_rigid_rebound_heats_only_the_contacts;
+  the contact heat put on cell 0: test_a_rigid_rebound_heats_only_the_contacts.
 - ``post.thermal.temperature``: ``contact_share`` ignored (always 1):
   test_the_contact_share_splits_the_contact_heat, test_heat_balances_the_dissipated_energy;
   ``rho`` left out: test_the_heat_capacity_in_si_units; ``heat_capacity ** 1.0`` as
@@ -43,6 +44,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import BLOCK, make
 from test_outputs_units import numeric_leaves
 
 import percussion
@@ -141,6 +143,23 @@ def test_a_rigid_rebound_heats_only_the_contacts(light):
     assert rise[~touching].max() <= 1e-6 * rise[touching].min()
     into = light.problem.material.rho * C * float(rise[touching] @ areas(light)[touching])
     assert into == pytest.approx(share * lost, rel=1e-6)
+
+
+def test_a_heavy_block_that_stops_turns_its_kinetic_energy_into_contact_heat():
+    """The rigid-limit block (SPEC §1) with ``m = 500 > λs A = 100`` stops on the floor
+    (``U+ = 0``): all of ``K-`` is dissipated at the contact, ``λs V² A / 2`` by the
+    ``λs`` term and the rest by the non-interpenetration reaction ``r_N``; with
+    ``contact_share = 1`` it all heats the bottom row of cells, and nothing else."""
+    block = percussion.solve(make(BLOCK, material={"rho": 0.1}, thermal={"heat_capacity": C, "contact_share": 1.0}))
+    assert np.abs(block.U).max() <= 1e-6 * 1000.0
+    temp = temperature(block, block.scenario.thermal)
+    K = block.kinetic_energy_before
+    lambda_s_part = 0.5 * 1.0 * 1000.0**2 * 100.0  # λs |U-|² A / 2 with U+ = 0
+    assert lambda_s_part < 0.5 * K  # the reaction r_N carries most of it
+    assert temp.heat.contact.sum() == pytest.approx(K, rel=1e-6)
+    bottom = block.mesh.cell_centroids[:, 1] < 50.0 / 3
+    assert heat_in_body(block, temp) == pytest.approx(K, rel=1e-6)
+    assert temp.T_rise[~bottom].max() <= 1e-6 * temp.T_rise[bottom].min()
 
 
 def test_the_contact_share_splits_the_contact_heat(light):
