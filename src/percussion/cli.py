@@ -24,8 +24,9 @@ Solve one collision and write its results to DIR (default results/<name>/):
                     fragments (area, velocity, angular velocity), timings
   result.vtu        fields for ParaView: U_plus, beta_plus, U_before, beta_before,
                     contact_reaction (point data); div_U_plus, strain_rate_norm, pressure,
-                    fragment_id (cells); field data: scenario, J, impact_speed, impulse,
-                    kkt_residual, n_fragments, converged
+                    fragment_id, with [thermal] T_plus, T_rise (cells); field data:
+                    scenario, J, impact_speed, impulse, kkt_residual, n_fragments,
+                    converged
   damage.png        β+ (1 = sound, 0 = broken)
   velocity.png      |U+| and arrows, a scale arrow
   divergence.png    div U+ (opening fractures show as div U+ > 0; symmetric-log scale)
@@ -33,6 +34,7 @@ Solve one collision and write its results to DIR (default results/<name>/):
                     under 9 cells or 1 % of the area: mesh-scale debris, no velocity)
   (every picture of the body draws the obstacles, clamps and percussions)
   lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
+  temperature.png   with [thermal]: T+ - T- per cell, the hottest cell (docs/thermal.md)
   checkpoint.npz    solver state after every outer iteration (for --restart)
 DIR holding another scenario's results (summary.json's parameters differ) is refused
 (exit 2, naming the keys) unless --force or --restart DIR/checkpoint.npz.
