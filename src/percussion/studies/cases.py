@@ -25,7 +25,7 @@ import tomli_w
 
 from ..api import load
 from ..scenario import ScenarioError, builtin_names, to_dict
-from ..scenario.overrides import _parse_value
+from ..scenario.overrides import _parse_key, _parse_value
 
 __all__ = ["toml_value", "Case", "Vary", "parse_vary", "plan_cases", "scenario_source", "case_name", "split_values"]
 
@@ -141,6 +141,10 @@ def parse_vary(items: Iterable[str] | Mapping[str, Sequence[Any]], source: str, 
         if key in set_keys:
             raise ScenarioError(f"--vary {key}: the key is also given to --set; give it to one of them")
         seen.add(key)
+        try:
+            _parse_key(key, key)
+        except ScenarioError as exc:
+            raise ScenarioError(f"--vary {key}: {str(exc).removeprefix(f'--set {key}: ')}") from None
         if not texts or texts == [""]:
             raise ScenarioError(f"--vary {item}: no values; give them separated by ';', e.g. {key}=1;2;3")
         values, identities = [], {}

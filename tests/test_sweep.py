@@ -1,0 +1,374 @@
+"""``percussion sweep`` (issue 13): cases on Dask, one folder each, the table, never losing work.
+
+Tiny cases (the falling bar on 50 × 2 elements, the ``continuation`` start only: about
+1.5 s of ``percussion run`` each) on real ``LocalCluster``s.
+"""
+
+import csv
+import io
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import percussion
+from percussion.cli import main
+from percussion.scenario import ScenarioError
+from percussion.studies import SweepError
+from percussion.studies.cases import case_name, parse_vary, plan_cases, split_values
+from percussion.studies.regime_map import grid_cells, order_key
+from percussion.studies.runner import PARTIAL, message_of, run_case, status_of
+from percussion.studies.sweep import LOCK_FILE
+from percussion.studies.table import lookup
+
+RUN_FILES = ("summary.json", "result.vtu", "damage.png", "velocity.png", "divergence.png", "fragments.png",
+             "lines.csv", "lines.png")  # what percussion run writes (README, Outputs)
+SET = ["mesh.nx=50", "mesh.ny=2", 'solver.starts=["continuation"]']
+SET_ARGS = [a for s in SET for a in ("--set", s)]
+THREE = "before.velocity=[0,-1000];[0,-6250];[0,-12500]"
+NAMES = ["velocity=0,-1000", "velocity=0,-6250", "velocity=0,-12500"]
+ROW_FROM_SUMMARY = {  # table column: summary.json key
+    "objective": "objective",
+    "kkt_residual": "kkt_residual",
+    "n_fragments": "n_fragments",
+    "converged": "converged",
+    "kinetic_energy_before": "kinetic_energy_before",
+    "kinetic_energy_after": "kinetic_energy_after",
+    "damaged_area_fraction": "damaged_area_fraction",
+    "solve_time_s": "wall_time_s",
+    "start": "start",
+}
+
+
+def _summary(folder: Path) -> dict:
+    return json.loads((folder / "summary.json").read_text())
+
+
+def _stats(folder: Path) -> dict:
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "three"
+    notes = []
+    table = percussion.sweep("falling-bar", [THREE], SET, out=out, workers=2, say=notes.append)
+    return out, table, notes
+
+
+def test_three_case_sweep_writes_three_folders_and_three_rows(three):
+    out, table, _ = three
+    assert table.exit_code == 0 and table.failed == [] and sorted(table.ran) == sorted(NAMES)
+    assert sorted(p.name for p in out.iterdir() if p.is_dir() and not p.name.startswith(".")) == sorted(NAMES)
+    for name in NAMES:
+        for f in (*RUN_FILES, "case.json", "checkpoint.npz"):
+            assert (out / name / f).is_file(), (name, f)
+        case = json.loads((out / name / "case.json").read_text())
+        assert case["status"] == "converged" and case["exit_code"] == 0
+    lines = (out / "sweep.csv").read_text().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("before.velocity,case,status,exit_code,message")
+    data = json.loads((out / "sweep.json").read_text())
+    assert [c["case"] for c in data["cases"]] == NAMES  # in the order of the values
+    assert data["vary"] == {"before.velocity": ["[0,-1000]", "[0,-6250]", "[0,-12500]"]}
+    assert data["units"]["objective"] == "N*mm per mm of depth"
+    assert data["units"]["obstacle0_normal_velocity"] == "mm/s"
+    assert (out / "regime_map.png").stat().st_size > 10_000
+    # no attempt left behind
+    assert [p.name for p in (out / PARTIAL).iterdir() if p.is_dir()] == []
+
+
+def test_table_values_are_those_of_the_summaries(three):
+    out, table, _ = three
+    data = json.loads((out / "sweep.json").read_text())
+    csv_rows = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
+    assert len(csv_rows) == 3
+    for row, csv_row in zip(data["cases"], csv_rows):
+        s = _summary(out / row["folder"])
+        for col, key in ROW_FROM_SUMMARY.items():
+            assert row[col] == s[key], col
+        assert row["regime"] == s["regime"]["regime"]
+        assert row["kinetic_energy_ratio"] == pytest.approx(s["kinetic_energy_after"] / s["kinetic_energy_before"])
+        assert row["before.velocity"] == s["parameters"]["before"]["velocity"]
+        # the CSV holds the same numbers (repr: exact round trip) and the values as TOML
+        for col in ("objective", "kkt_residual", "kinetic_energy_after", "damaged_area_fraction"):
+            assert float(csv_row[col]) == s[col]
+        assert int(csv_row["n_fragments"]) == s["n_fragments"] and csv_row["converged"] == "true"
+        assert tomllib.loads("v = " + csv_row["before.velocity"])["v"] == s["parameters"]["before"]["velocity"]
+    assert table.rows == data["cases"]
+
+
+def test_obstacle_columns_give_the_rigid_rebound_velocity(three):
+    """At 1 m/s the bar rebounds whole: the velocity of the piece over every support is the
+    rigid-limit restitution V (λs A − m) / (λs A + m) (SPEC §1; A = 480 mm of contact: three
+    supports of 160 mm, m = ρ × area)."""
+    out, table, _ = three
+    row = next(r for r in table.rows if r["folder"] == "velocity=0,-1000")
+    m, lambda_s_A = 3e-5 * 4000 * 200, 100.0 * 480.0
+    expected = 1000.0 * (lambda_s_A - m) / (lambda_s_A + m)
+    for i in range(3):
+        assert row[f"obstacle{i}_normal_velocity"] == pytest.approx(expected, rel=1e-4)
+        assert row[f"obstacle{i}_motion"] == "rebounds"
+    assert row["n_fragments"] == 1 and row["regime"] == "not fractured"
+    broken = next(r for r in table.rows if r["folder"] == "velocity=0,-12500")
+    assert broken["n_fragments"] > 1 and broken["regime"] == "fractured"
+
+
+def _sweep_cmd(out, vary, workers=1):
+    return [sys.executable, "-m", "percussion.cli", "sweep", "falling-bar", "--vary", vary, *SET_ARGS,
+            "--workers", str(workers), "--out", str(out), "--progress"]
+
+
+def test_killed_sweep_run_again_finishes_the_missing_cases_only(tmp_path):
+    out = tmp_path / "killed"
+    vary = "before.velocity=[0,-1000];[0,-2000];[0,-3000]"
+    proc = subprocess.Popen(_sweep_cmd(out, vary), start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    finished = []
+    while not finished and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+        finished = [p for p in out.glob("*/case.json")] if out.is_dir() else []
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its Dask workers and the cases' processes
+    proc.wait()
+    assert len(finished) == 1, "the sweep should have been killed after its first case"
+    done = finished[0].parent
+    time.sleep(0.3)
+    assert len(list(out.glob("*/case.json"))) < 3
+    before = _stats(done)
+    inode = done.stat().st_ino
+    again = subprocess.run(_sweep_cmd(out, vary), capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert "1 done before, kept (not run again)" in again.stderr
+    rows = json.loads((out / "sweep.json").read_text())["cases"]
+    assert sorted(r["case"] for r in rows) == sorted(["velocity=0,-1000", "velocity=0,-2000", "velocity=0,-3000"])
+    assert all(r["status"] == "converged" for r in rows)
+    assert _stats(done) == before and done.stat().st_ino == inode  # not recomputed, not rewritten
+
+
+def test_failing_cases_are_recorded_and_the_others_complete(tmp_path, capsys):
+    """One case's run fails (moving away from the supports: no collision, exit 2), one
+    case's task raises (its attempt folder is blocked by a file); the third completes.
+    Run again: the failed cases are tried again, the finished one kept."""
+    out = tmp_path / "failing"
+    (out / PARTIAL).mkdir(parents=True)
+    (out / PARTIAL / "velocity=0,-2000").write_text("in the way")
+    vary = "before.velocity=[0,-1000];[0,1000];[0,-2000]"
+    code = main(["sweep", "falling-bar", "--vary", vary, *SET_ARGS, "--workers", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 4
+    rows = {r["case"]: r for r in json.loads((out / "sweep.json").read_text())["cases"]}
+    assert rows["velocity=0,-1000"]["status"] == "converged"
+    up = rows["velocity=0,1000"]
+    assert up["status"] == "failed" and up["exit_code"] == 2 and "no collision" in up["message"]
+    assert up["converged"] is False and up["objective"] is None
+    raised = rows["velocity=0,-2000"]
+    assert raised["status"] == "failed" and "FileExistsError" in raised["message"]
+    assert "case velocity=0,1000 failed: error: falling-bar.toml: no collision" in err
+    assert (out / "regime_map.png").is_file()
+    kept = _stats(out / "velocity=0,-1000")
+    (out / PARTIAL / "velocity=0,-2000").unlink()
+    code = main(["sweep", "falling-bar", "--vary", vary, *SET_ARGS, "--workers", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 4 and "2 failed before, run again" in err
+    rows = {r["case"]: r for r in json.loads((out / "sweep.json").read_text())["cases"]}
+    assert len(rows) == 3 and rows["velocity=0,-2000"]["status"] == "converged"
+    assert rows["velocity=0,1000"]["status"] == "failed"
+    assert _stats(out / "velocity=0,-1000") == kept
+
+
+def test_a_case_whose_process_dies_is_recorded_as_failed(tmp_path):
+    """Crash isolation: the case's ``percussion run`` process killed (SIGKILL, as the
+    out-of-memory killer does) -> the task returns a failed record naming the signal and
+    publishes it; the task itself does not raise."""
+    import psutil
+
+    out = tmp_path / "crash"
+    source = "falling-bar"
+    [vary] = parse_vary(["before.velocity=[0,-12500]"], source, [*SET[:2], "mesh.nx=200"])
+    [case] = plan_cases(source, [vary], [*SET[:2], "mesh.nx=200"])
+    import dataclasses
+
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(run_case(str(out), source, dataclasses.asdict(case))))
+    thread.start()
+    me = psutil.Process()
+    child = None
+    deadline = time.monotonic() + 30
+    while child is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+        child = next((c for c in me.children() if "percussion.studies.child" in " ".join(c.cmdline())), None)
+    assert child is not None
+    time.sleep(0.3)
+    child.kill()
+    thread.join(60)
+    assert result["status"] == "failed" and result["exit_code"] == -signal.SIGKILL
+    assert "killed by SIGKILL" in result["message"]
+    assert json.loads((out / case.name / "case.json").read_text())["status"] == "failed"
+    assert not (out / case.name / "summary.json").exists()
+
+
+def test_sweep_runs_on_the_scheduler_given(tmp_path):
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            workers = set(client.scheduler_info()["workers"])
+        table = percussion.sweep("falling-bar", ["material.rho=3e-5;3e-6"], [*SET, "before.velocity=[0,-1000]"],
+                                 out=tmp_path / "remote", scheduler=cluster.scheduler_address)
+    assert len(table.rows) == 2 and table.exit_code == 0
+    assert {r["worker"] for r in table.rows} <= workers and all(r["worker"] for r in table.rows)
+
+
+def test_new_values_add_cases_and_keep_the_old(three, tmp_path):
+    out = tmp_path / "more"
+    shutil.copytree(three[0], out)
+    old = {n: _stats(out / n) for n in NAMES}
+    notes = []
+    table = percussion.sweep("falling-bar", ["before.velocity=[0,-1000];[0,-1562.5]"], SET, out=out, workers=1,
+                             say=notes.append)
+    assert table.ran == ["velocity=0,-1562.5"] and table.kept == ["velocity=0,-1000"]
+    assert "1 done before, kept (not run again), 1 new" in notes[0]
+    assert "2 case(s) of earlier sweeps" in notes[1]
+    rows = json.loads((out / "sweep.json").read_text())["cases"]
+    assert [r["case"] for r in rows] == ["velocity=0,-1000", "velocity=0,-1562.5", "velocity=0,-12500",
+                                         "velocity=0,-6250"]
+    assert {n: _stats(out / n) for n in NAMES} == old
+    # another key: the case rho = 3e-5 at 12.5 m/s is the earlier velocity=0,-12500, not run again
+    table = percussion.sweep("falling-bar", ["material.rho=3e-5"], [*SET, "before.velocity=[0,-12500]"], out=out)
+    assert table.ran == [] and table.kept == ["velocity=0,-12500"] and len(table.rows) == 4
+    assert all(r["material.rho"] == 3e-5 for r in table.rows)  # read from each case's parameters
+    assert {n: _stats(out / n) for n in NAMES} == old
+
+
+def test_other_parameters_under_the_same_names_are_refused(three, tmp_path):
+    out = tmp_path / "other"
+    shutil.copytree(three[0], out)
+    table_before = (out / "sweep.csv").read_bytes()
+    with pytest.raises(SweepError, match=r"velocity=0,-1000/ holds that case with other parameters .*mesh\.ny"):
+        percussion.sweep("falling-bar", [THREE], [*SET, "mesh.ny=3"], out=out)
+    assert (out / "sweep.csv").read_bytes() == table_before
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
+    import fcntl
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    with open(out / LOCK_FILE, "a+") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.write("pid 1 on elsewhere\n")
+        held.flush()
+        code = main(["sweep", "falling-bar", "--vary", THREE, *SET_ARGS, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "is being written by another sweep (pid 1 on elsewhere)" in err
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE]
+
+
+def test_bad_values_are_named_before_anything_runs(tmp_path, capsys):
+    out = tmp_path / "bad"
+    code = main(["sweep", "falling-bar", "--vary", "material.rho=3e-5;3e-6;1e-5;-1;2e-5", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and not out.exists()
+    # the message of run --set for the same value, named by its place
+    assert ("--vary material.rho, value 4 of 5 ('-1'): falling-bar.toml: material.rho = -1 is out of range: "
+            "rho must be > 0 (from --set material.rho=-1)") in err
+    assert "Traceback" not in err
+    for vary, message in [
+        ("material.rho=3e-5;abc", "--vary material.rho, value 2 of 2 ('abc'): 'abc' is not a valid value"),
+        ("material.rhoo=1", "--vary material.rhoo: unknown key material.rhoo; did you mean 'rho'?"),
+        ("material.rho=3e-5;3.0e-5", "gives the same scenario as value 1 ('3e-5')"),
+        ("material.rho=1;;2", "value 2 of 3 (''): empty value"),
+        ("material.rho", "expected KEY=V1;V2;..."),
+    ]:
+        assert main(["sweep", "falling-bar", "--vary", vary, "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert main(["sweep", "falling-bar", "--vary", "material.rho=1", "--set", "material.rho=2"]) == 2
+    assert "also given to --set" in capsys.readouterr().err
+    assert main(["sweep", "falling-bar", "--out", str(out)]) == 2
+    assert "nothing to vary" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_without_distributed_the_message_says_what_to_install(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    code = main(["sweep", "falling-bar", "--vary", "material.rho=3e-5;3e-6", "--out", str(tmp_path / "x")])
+    assert code == 2
+    assert capsys.readouterr().err == (
+        "percussion: error: percussion sweep needs dask.distributed: pip install 'percussion[sweep]'\n")
+
+
+def test_values_are_split_at_semicolons_outside_strings():
+    assert split_values("[0,-1000];[0,-1562.5] ; 3") == ["[0,-1000]", "[0,-1562.5]", "3"]
+    assert split_values('"a;b";\'c;d\';e') == ['"a;b"', "'c;d'", "e"]
+    assert split_values('"x\\";y";z') == ['"x\\";y"', "z"]
+
+
+def test_case_names_are_readable_and_distinct():
+    assert case_name({"before.velocity": [0, -1562.5], "material.rho": 3e-05}) == "velocity=0,-1562.5__rho=3e-05"
+    assert case_name({"obstacles[0].gap": 1, "obstacles[1].gap": 2}) == "obstacles_0_.gap=1__obstacles_1_.gap=2"
+    long = case_name({"name": "x" * 300})
+    assert len(long) == 120 and "~" in long
+    assert case_name({"name": "a/b"}) == "name=a_b"
+    [vary] = parse_vary(["name=a/b;a_b"], "falling-bar", [])
+    names = [c.name for c in plan_cases("falling-bar", [vary], [])]
+    assert len(set(names)) == 2 and all(n.startswith("name=a_b~") for n in names)
+    # a mapping from Python: values as TOML
+    [vary] = parse_vary({"before.velocity": [[0, -1000.0], "[0, -2000]"]}, "falling-bar", [])
+    assert vary.texts == ("[0, -1000.0]", "[0, -2000]") and vary.values == ([0, -1000.0], [0, -2000])
+
+
+def test_every_combination_is_a_case_first_key_slowest():
+    varies = parse_vary(["material.rho=3e-5;3e-6", "before.velocity=[0,-1000];[0,-2000];[0,-3000]"],
+                        "falling-bar", SET)
+    cases = plan_cases("falling-bar", varies, SET)
+    assert [c.name for c in cases[:3]] == ["rho=3e-05__velocity=0,-1000", "rho=3e-05__velocity=0,-2000",
+                                           "rho=3e-05__velocity=0,-3000"]
+    assert len(cases) == 6 and len({c.name for c in cases}) == 6
+    assert cases[4].overrides == [*SET, "material.rho=3e-6", "before.velocity=[0,-2000]"]
+    assert cases[4].parameters["material"]["rho"] == 3e-6 and cases[4].parameters["mesh"]["nx"] == 50
+    with pytest.raises(ScenarioError, match="--vary before.velocity is given twice"):
+        parse_vary(["before.velocity=[0,-1]", "before.velocity=[0,-2]"], "falling-bar", [])
+
+
+def test_status_and_message_of_a_case_process():
+    assert [status_of(c) for c in (0, 3, 2, 4, 130, -9, 1)] == [
+        "converged", "not converged", "failed", "failed", "interrupted", "failed", "failed"]
+    log = "percussion: warning: x\npercussion: solver failure: NaN in every start\nmore\n"
+    assert message_of(4, log) == "solver failure: NaN in every start"
+    assert message_of(-9, "").startswith("the case's process was killed by SIGKILL")
+    assert message_of(1, "Traceback ...\nValueError: boom\n") == "exit code 1: ValueError: boom"
+    assert message_of(0, log) == ""
+
+
+def test_lookup_of_keys_in_parameters():
+    p = {"material": {"rho": 3e-5}, "obstacles": [{"gap": 0.0}, {"gap": 0.0}, {"gap": 1.0}],
+         "solver": {"interior_point": {"tolerance": 1e-9}}}
+    assert lookup(p, "material.rho") == 3e-5
+    assert lookup(p, "obstacles[2].gap") == 1.0
+    assert lookup(p, "obstacles.gap") == [0.0, 0.0, 1.0]
+    assert lookup({"obstacles": [{"gap": 2.0}] * 3}, "obstacles.gap") == 2.0
+    assert lookup(p, "solver.interior_point.tolerance") == 1e-9
+    assert lookup(p, "material.mu") is None and lookup(p, "obstacles[5].gap") is None
+
+
+def test_regime_grid_and_order():
+    assert sorted([[0, -12500], [0, -1000], [0, -6250]], key=order_key) == [[0, -1000], [0, -6250], [0, -12500]]
+    assert sorted([3e-5, 3e-6, 1e-5], key=order_key) == [3e-6, 1e-5, 3e-5]
+    rows = [
+        {"a": 2, "b": 1.0, "status": "converged", "converged": True, "regime": "fractured", "n_fragments": 3},
+        {"a": 1, "b": 1.0, "status": "not converged", "converged": False, "regime": "not fractured",
+         "n_fragments": 1},
+        {"a": 1, "b": 0.5, "status": "failed", "converged": False, "regime": None, "n_fragments": None},
+    ]
+    xs, ys, regime, text = grid_cells(rows, ["a", "b"])
+    assert xs == [1, 2] and ys == [0.5, 1.0]
+    assert regime == [["failed", "missing"], ["not fractured", "fractured"]]
+    assert text == [["×", ""], ["1 nc", "3"]]
