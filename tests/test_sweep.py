@@ -372,3 +372,25 @@ def test_regime_grid_and_order():
     assert xs == [1, 2] and ys == [0.5, 1.0]
     assert regime == [["failed", "missing"], ["not fractured", "fractured"]]
     assert text == [["×", ""], ["1 nc", "3"]]
+
+
+def test_progress_lines_count_cases_and_estimate_the_rest():
+    from percussion.studies.display import SweepDisplay, duration
+
+    assert [duration(s) for s in (4.4, 65, 7322)] == ["4 s", "1 min 05 s", "2 h 02 min"]
+    stream = io.StringIO()
+    d = SweepDisplay("log", total=4, reused=1, stream=stream)
+    d.update(running=1, slots=1)
+    assert d.line().startswith("sweep: 1/4 done (1 from before), 1 running, 0 failed, ") and d.estimate() is None
+    d.finished({"name": "a", "status": "converged", "wall_time_s": 10.0},
+               {"n_fragments": 7, "regime": "fractured", "objective": 3.9e9})
+    d.finished({"name": "b", "status": "failed", "wall_time_s": 2.0, "message": "boom"}, None)
+    lines = stream.getvalue().splitlines()
+    assert lines[0].startswith("percussion: sweep [2/4] a: converged, 7 piece(s), fractured, J = 3.900000e+09, 10.0 s (")
+    assert lines[1].startswith("percussion: sweep [3/4] b: FAILED: boom, 2.0 s (")
+    # one case left, the mean of the two run: 6 s, counted down from the last one
+    assert 5.0 < d.estimate() <= 6.0 and "1 running" not in d.line() and "1 failed" in d.line()
+    quiet = io.StringIO()
+    SweepDisplay(None, 1, 0, stream=quiet).finished({"name": "c", "status": "converged"}, {"n_fragments": 1,
+                                                     "regime": "x", "objective": 1.0})
+    assert quiet.getvalue() == ""

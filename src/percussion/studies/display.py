@@ -39,6 +39,7 @@ class SweepDisplay:
         self.slots = 1
         self.walls: list[float] = []
         self.last = ""
+        self._t_event = self.t0
         self._live = None
         if mode == "live":
             from rich.console import Console
@@ -49,11 +50,14 @@ class SweepDisplay:
             self._live.start()
 
     def estimate(self) -> float | None:
-        """Seconds left, or None before the first case this sweep ran has finished."""
+        """Seconds left, or None before the first case this sweep ran has finished: the
+        mean wall time of the cases run, times the cases left, over the worker threads,
+        counted down from the last finished case."""
         left = self.total - self.done - self.failed
         if not self.walls or left <= 0:
             return None if left > 0 else 0.0
-        return sum(self.walls) / len(self.walls) * left / max(1, min(self.slots, left))
+        base = sum(self.walls) / len(self.walls) * left / max(1, min(self.slots, left))
+        return max(base - (time.perf_counter() - self._t_event), 0.0)
 
     def line(self) -> str:
         elapsed = time.perf_counter() - self.t0
@@ -74,6 +78,8 @@ class SweepDisplay:
 
     def finished(self, record: dict, row: dict | None) -> None:
         """A case of this sweep ended (``record``: its ``case.json``; ``row``: its table row)."""
+        self._t_event = time.perf_counter()
+        self.running = max(0, self.running - 1)
         ok = record.get("status") in ("converged", "not converged")
         if ok:
             self.done += 1

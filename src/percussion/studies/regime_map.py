@@ -119,7 +119,7 @@ def strip(path: str | Path, out: str | Path, rows: Sequence[dict], key: str, tit
         c = mesh.cells
         tri = Triangulation(mesh.nodes[:, 0], mesh.nodes[:, 1], np.concatenate([c[:, [0, 1, 2]], c[:, [0, 2, 3]]]))
         mappable = ax.tripcolor(tri, beta, shading="gouraud", cmap="RdYlBu", vmin=0.0, vmax=1.0)
-        nc = "" if r.get("converged") else ", not converged"
+        nc = ("" if r.get("converged") else ", not converged") + (", count uncertain" if r.get("uncertain") else "")
         ax.text(1.02, 0.5, f"{r.get('n_fragments')} piece(s), {r.get('regime')}{nc}", transform=ax.transAxes,
                 ha="left", va="center", fontsize=9)
     fig.text(left / width / 2, 1 - 0.4 / height, key, ha="center", va="top", fontsize=9, style="italic")
