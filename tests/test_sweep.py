@@ -1,7 +1,20 @@
 """``percussion sweep`` (issue 13): cases on Dask, one folder each, the table, never losing work.
 
 Tiny cases (the falling bar on 50 × 2 elements, the ``continuation`` start only: about
-1.5 s of ``percussion run`` each) on real ``LocalCluster``s.
+2 s of ``percussion run`` each, most of it the process start) on real ``LocalCluster``s;
+the file takes about 45 s on the 2-core machine.
+
+Checked against these mutations (each made in ``src/percussion/studies/``, seen to fail,
+undone): the table's ``objective`` × (1 + 1e-12) (table values); the obstacle column
+from ``0.99 × speed`` instead of ``normal_velocity`` (rigid-rebound restitution); done
+cases not recognized as done (kill and rerun: the finished case's files rewritten); no
+``flock`` on ``.sweep.lock`` (second sweep); a task's exception not recorded (failing
+cases); earlier cases of the folder left out of the table, a case done under another
+name not recognized (new values); the ``--set`` prefix of the message replaced (bad
+values); exit 2 taken as converged (status; the run's folder without ``summary.json``
+is still recorded failed); ``--restart`` not passed for an interrupted attempt (kill and
+rerun); an attempt at other parameters continued (attempt test); quotes not tracked in
+the ``;`` split.
 """
 
 import csv
@@ -126,31 +139,42 @@ def _sweep_cmd(out, vary, workers=1):
             "--workers", str(workers), "--out", str(out), "--progress"]
 
 
-def test_killed_sweep_run_again_finishes_the_missing_cases_only(tmp_path):
+def test_killed_sweep_run_again_finishes_the_missing_cases_only(three, tmp_path):
     out = tmp_path / "killed"
-    vary = "before.velocity=[0,-1000];[0,-2000];[0,-3000]"
+    vary = "before.velocity=[0,-1000];[0,-12500];[0,-3000]"
+    names = ["velocity=0,-1000", "velocity=0,-12500", "velocity=0,-3000"]
     proc = subprocess.Popen(_sweep_cmd(out, vary), start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
-    finished = []
-    while not finished and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.02)
-        finished = [p for p in out.glob("*/case.json")] if out.is_dir() else []
+    finished, started = [], []
+    # kill once the first case is done and the second has written a checkpoint
+    while not (finished and started) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+        finished = list(out.glob("*/case.json"))
+        started = list(out.glob(f"{PARTIAL}/*/checkpoint.npz"))
     os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its Dask workers and the cases' processes
     proc.wait()
+    finished = list(out.glob("*/case.json"))
     assert len(finished) == 1, "the sweep should have been killed after its first case"
     done = finished[0].parent
-    time.sleep(0.3)
-    assert len(list(out.glob("*/case.json"))) < 3
     before = _stats(done)
     inode = done.stat().st_ino
+    interrupted = [p.parent.name for p in out.glob(f"{PARTIAL}/*/checkpoint.npz")]
     again = subprocess.run(_sweep_cmd(out, vary), capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr
     assert "1 done before, kept (not run again)" in again.stderr
     rows = json.loads((out / "sweep.json").read_text())["cases"]
-    assert sorted(r["case"] for r in rows) == sorted(["velocity=0,-1000", "velocity=0,-2000", "velocity=0,-3000"])
-    assert all(r["status"] == "converged" for r in rows)
+    assert [r["case"] for r in rows] == names and all(r["status"] == "converged" for r in rows)
     assert _stats(done) == before and done.stat().st_ino == inode  # not recomputed, not rewritten
+    # the case killed mid-solve went on from its checkpoint, to the same J as without the kill
+    assert interrupted == ["velocity=0,-12500"]
+    assert "1 continue from the checkpoint of an interrupted attempt" in again.stderr
+    case = json.loads((out / interrupted[0] / "case.json").read_text())
+    assert case["resumed"] is True and "--restart" in (out / interrupted[0] / "run.log").read_text()
+    resumed = next(r for r in rows if r["case"] == "velocity=0,-12500")
+    uninterrupted = next(r for r in three[1].rows if r["case"] == "velocity=0,-12500")
+    assert resumed["objective"] == pytest.approx(uninterrupted["objective"], rel=1e-9)
+    assert resumed["n_fragments"] == uninterrupted["n_fragments"]
 
 
 def test_failing_cases_are_recorded_and_the_others_complete(tmp_path, capsys):
@@ -394,3 +418,20 @@ def test_progress_lines_count_cases_and_estimate_the_rest():
     SweepDisplay(None, 1, 0, stream=quiet).finished({"name": "c", "status": "converged"}, {"n_fragments": 1,
                                                      "regime": "x", "objective": 1.0})
     assert quiet.getvalue() == ""
+
+
+def test_an_attempt_at_other_parameters_is_not_continued(tmp_path):
+    from percussion.studies.runner import _own_attempt
+
+    partial = tmp_path / "p"
+    partial.mkdir()
+    _own_attempt(partial, {"a": 1})
+    (partial / "checkpoint.npz").write_bytes(b"state")
+    _own_attempt(partial, {"a": 1})  # the same case interrupted: its checkpoint is kept
+    assert (partial / "checkpoint.npz").read_bytes() == b"state"
+    _own_attempt(partial, {"a": 2})  # another case under that name: started afresh
+    assert sorted(p.name for p in partial.iterdir()) == ["attempt.json"]
+    (partial / "checkpoint.npz").write_bytes(b"state")
+    (partial / "attempt.json").unlink()  # whose attempt is unknown
+    _own_attempt(partial, {"a": 2})
+    assert not (partial / "checkpoint.npz").exists()

@@ -115,6 +115,21 @@ def record_failure(out: Path, name: str, case: dict, message: str) -> dict:
     return record
 
 
+def _own_attempt(partial: Path, parameters: dict) -> None:
+    """Keep an interrupted attempt in ``partial`` (its checkpoint is continued) only when it
+    was an attempt at these ``parameters`` (``attempt.json``); an attempt at other ones
+    (the scenario or ``--set`` changed since) is removed."""
+    marker = partial / "attempt.json"
+    try:
+        same = json.loads(marker.read_text(encoding="utf-8")).get("parameters") == parameters
+    except (OSError, ValueError, AttributeError):
+        same = not any(partial.iterdir())
+    if not same:
+        shutil.rmtree(partial)
+        partial.mkdir()
+    atomic_write_text(marker, json.dumps({"parameters": parameters}, indent=2) + "\n")
+
+
 def run_case(out: str, source: str, case: dict) -> dict:
     """The Dask task of one case: ``case`` holds ``name``, ``values``, ``texts``,
     ``overrides`` and ``parameters`` (:class:`~percussion.studies.cases.Case`); returns
@@ -126,6 +141,7 @@ def run_case(out: str, source: str, case: dict) -> dict:
     with open(out_dir / PARTIAL / f"{name}.lock", "a+") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # an earlier attempt of this case is over
         partial.mkdir(exist_ok=True)
+        _own_attempt(partial, case["parameters"])
         cmd = [sys.executable, "-m", "percussion.studies.child", str(os.getpid()), "run", source]
         for item in case["overrides"]:
             cmd += ["--set", item]

@@ -40,6 +40,7 @@ import fcntl
 import json
 import logging
 import os
+import signal
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -136,11 +137,26 @@ def _client(workers: int, scheduler: str | None) -> Iterator:
         with client:
             yield client
         return
-    with LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-        silence_logs=logging.ERROR, memory_limit=0,
-    ) as cluster, Client(cluster) as client:
+    # The worker processes (and the cases' processes they start) inherit an ignored
+    # SIGINT: Ctrl-C at a terminal reaches the whole process group, and only this
+    # process is to handle it (closing the cluster ends the cases; their checkpoints stay).
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+    try:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+            silence_logs=logging.ERROR, memory_limit=0,
+        )
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    with cluster, Client(cluster) as client:
         yield client
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _identity(parameters) -> str:
