@@ -14,7 +14,7 @@ name not recognized (new values); the ``--set`` prefix of the message replaced (
 values); exit 2 taken as converged (status; the run's folder without ``summary.json``
 is still recorded failed); ``--restart`` not passed for an interrupted attempt (kill and
 rerun); an attempt at other parameters continued (attempt test); quotes not tracked in
-the ``;`` split.
+the ``;`` split; no ``PR_SET_PDEATHSIG`` in the case's process (lost worker).
 """
 
 import csv
@@ -435,3 +435,37 @@ def test_an_attempt_at_other_parameters_is_not_continued(tmp_path):
     (partial / "attempt.json").unlink()  # whose attempt is unknown
     _own_attempt(partial, {"a": 2})
     assert not (partial / "checkpoint.npz").exists()
+
+
+def test_a_lost_worker_leaves_no_case_computing(tmp_path):
+    """The process running a case's task killed (a lost Dask worker): the case's
+    ``percussion run`` process dies with it (PR_SET_PDEATHSIG) instead of computing on
+    into the folder that Dask's retry of the case will use."""
+    import dataclasses
+
+    import psutil
+
+    [vary] = parse_vary(["before.velocity=[0,-12500]"], "falling-bar", ["mesh.nx=200", "mesh.ny=10"])
+    [case] = plan_cases("falling-bar", [vary], ["mesh.nx=200", "mesh.ny=10"])
+    code = ("import json, sys; from percussion.studies.runner import run_case; "
+            "run_case(sys.argv[1], 'falling-bar', json.loads(sys.argv[2]))")
+    worker = subprocess.Popen([sys.executable, "-c", code, str(tmp_path), json.dumps(dataclasses.asdict(case))])
+    try:
+        child = None
+        deadline = time.monotonic() + 30
+        while child is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            child = next((c for c in psutil.Process(worker.pid).children() if "percussion.studies.child" in
+                          " ".join(c.cmdline())), None)
+        assert child is not None
+        while not (tmp_path / PARTIAL / case.name / "checkpoint.npz").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)  # solving (not starting up: the child checks its parent at its start)
+        assert child.is_running()
+        worker.kill()
+        worker.wait()
+        assert psutil.wait_procs([child], timeout=5)[1] == [], "the case's process outlived its worker"
+    finally:
+        worker.kill()
+        if child is not None and child.is_running():
+            child.kill()  # do not leave it computing when the check fails
+    assert not (tmp_path / case.name).exists()  # nothing published
