@@ -312,7 +312,7 @@ def test_stdout_is_the_result_line_and_progress_goes_to_stderr(tmp_path, capsys)
 def test_stage_counts_follow_each_starts_path():
     from percussion.progress import stage_counts
 
-    assert stage_counts([2.0, 1.5, 1.2, 1.01]) == {"continuation": 4, "direct": 1, "convex": 2, "homotopy": 1}
+    assert stage_counts([2.0, 1.5, 1.2, 1.01]) == {"continuation": 4, "direct": 1, "convex": 2, "homotopy": 1, "coarse": 1}
 
 
 def test_the_live_line(monkeypatch):

@@ -190,7 +190,7 @@ def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkey
     s = read_summary(out)
     failed = [st for st in s["starts"] if "failed" in st]
     assert len(failed) == 1 and "NaN or inf in the velocity U+" in failed[0]["failed"]
-    assert failed[0]["name"] == "continuation" and s["start"] in ("direct", "convex", "homotopy")
+    assert failed[0]["name"] == "continuation" and s["start"].removesuffix("+moves") in ("direct", "convex", "homotopy", "coarse")
     mesh = meshio.read(out / "result.vtu")
     assert all(np.all(np.isfinite(v)) for v in mesh.point_data.values())
 

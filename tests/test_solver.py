@@ -104,7 +104,8 @@ def test_falling_bar_breaks_and_satisfies_the_invariants(bar_result):
     assert r.beta_plus.min() == 0.0  # fractures: β+ = 0 somewhere
     # J at the answer is the lowest of the starts, and J of (U+, β+) recomputed by hand
     # (tests/by_hand.py: Q1 on rectangles, without the package's operators)
-    assert [s["name"] for s in r.starts] == ["continuation", "direct", "convex", "homotopy"]
+    names = [s["name"] for s in r.starts]  # the default starts, then what the moves found
+    assert names[:2] == ["continuation", "coarse"] and all(n.endswith("+moves") for n in names[2:])
     assert r.objective == pytest.approx(min(s["objective"] for s in r.starts), rel=1e-12)
     J = by_hand.objective(r.scenario, r.mesh.nodes, r.mesh.cells, r.U_plus, r.beta, r.U_before, r.beta_before, r.q)
     assert r.objective == pytest.approx(J, rel=1e-9)
