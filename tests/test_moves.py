@@ -71,6 +71,11 @@ def test_a_move_lowers_J_and_ends_at_a_stationary_point(polished):
     # the point the moves found is one of the distinct minima, the lowest
     assert s["minima"][0]["starts"] == ["direct+moves"] and s["minima"][0]["gap"] == 0.0
     assert s["minima"][1]["starts"] == ["direct"] and s["minima"][1]["gap"] > 1e-3
+    # the moves cut two single cells out between the cracks: mesh-scale debris, reported as
+    # such, and not a different piece count from the start's five
+    assert s["n_fragments"] == 7 and s["n_debris"] == 2
+    assert [f["n_cells"] for f in s["fragments"] if f["debris"]] == [1, 1]
+    assert [m["n_pieces_without_debris"] for m in s["minima"]] == [5, 5]
 
 
 def test_the_budget_bounds_the_local_solves_and_a_rejected_move_changes_nothing():
@@ -151,3 +156,11 @@ def test_bad_move_settings_are_refused_by_name(override, words):
     with pytest.raises(ScenarioError) as info:
         percussion.load("falling-bar", [override])
     assert all(w in str(info.value) for w in words)
+
+
+def test_the_result_line_says_which_pieces_are_debris(tmp_path, capsys):
+    from percussion.cli import main
+
+    sets = sum((["--set", c] for c in CASE + ["solver.moves=3"]), [])
+    assert main(["run", "falling-bar", *sets, "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert "7 piece(s) (2 of them mesh-scale debris)" in capsys.readouterr().out

@@ -267,11 +267,14 @@ def test_the_distinct_minima_are_listed_and_a_close_rival_with_other_pieces_is_f
     assert points[1]["n_fragments"] == 1 and points[1]["fragments"][0]["motion"] == "rebounds"
     assert points[0]["gap"] == 0.0 and points[0]["objective"] == r.objective
     # the rule, on hand-made points
-    near = {"starts": ["b"], "gap": 0.9 * AMBIGUITY_GAP, "n_fragments": 3}
-    far = {"starts": ["c"], "gap": 1.1 * AMBIGUITY_GAP, "n_fragments": 3}
-    best = {"starts": ["a"], "gap": 0.0, "n_fragments": 5}
+    near = {"starts": ["b"], "gap": 0.9 * AMBIGUITY_GAP, "n_fragments": 3, "n_pieces_without_debris": 3}
+    far = {"starts": ["c"], "gap": 1.1 * AMBIGUITY_GAP, "n_fragments": 3, "n_pieces_without_debris": 3}
+    best = {"starts": ["a"], "gap": 0.0, "n_fragments": 5, "n_pieces_without_debris": 5}
     assert "start 'b'" in ambiguity([best, near]) and "3 piece(s) instead of 5" in ambiguity([best, near])
-    assert ambiguity([best, far]) == "" and ambiguity([best, dict(near, n_fragments=5)]) == ""
+    assert ambiguity([best, far]) == "" and ambiguity([best, dict(near, n_fragments=5, n_pieces_without_debris=5)]) == ""
+    # two more one-cell pieces cut out between cracks are no other prediction
+    debris_only = dict(near, n_fragments=7, n_pieces_without_debris=5)
+    assert ambiguity([best, debris_only]) == ""
 
 
 def test_the_new_starts_run_and_are_reported(tmp_path):

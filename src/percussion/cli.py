@@ -223,9 +223,10 @@ def _run(args) -> int:
         degraded += ", PIECE COUNT UNCERTAIN"
     if s["almost_solved_steps"]:
         degraded += f" ({s['almost_solved_steps']} of {s['velocity_steps']} velocity steps almost solved)"
+    debris = f" ({s['n_debris']} of them mesh-scale debris)" if s["n_debris"] else ""
     print(
         f"percussion: {scenario.name}: J = {s['objective']:.6e}, KKT = {s['kkt_residual']:.1e}, "
-        f"{s['n_fragments']} piece(s), kinetic energy {s['kinetic_energy_before']:.4e} -> "
+        f"{s['n_fragments']} piece(s){debris}, kinetic energy {s['kinetic_energy_before']:.4e} -> "
         f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'}{degraded} "
         f"in {time.perf_counter() - t0:.1f} s; results in {out}/"
     )

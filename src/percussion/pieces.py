@@ -20,7 +20,13 @@ import numpy as np
 from .mesh import QuadMesh
 from .operators import gauss_rule
 
-__all__ = ["Fragment", "cell_mean", "find_fragments"]
+__all__ = ["DEBRIS_AREA", "DEBRIS_CELLS", "Fragment", "cell_mean", "find_fragments", "is_debris"]
+
+#: A piece of fewer cells (smaller than 3 × 3 elements), or of less than this fraction of
+#: the body's area, is mesh-scale debris: a cell or two cut out between cracks, whose size
+#: is the mesh's, not a prediction of the model.
+DEBRIS_CELLS = 9
+DEBRIS_AREA = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,3 +126,9 @@ def find_fragments(
         for i in range(n)
     ]
     return fragments, fragment_id
+
+
+def is_debris(fragment: Fragment, body_area: float) -> bool:
+    """The piece is mesh-scale debris: under :data:`DEBRIS_CELLS` cells or
+    :data:`DEBRIS_AREA` of ``body_area``."""
+    return len(fragment.cells) < DEBRIS_CELLS or fragment.area < DEBRIS_AREA * body_area

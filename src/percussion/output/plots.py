@@ -26,6 +26,7 @@ from matplotlib.patches import Patch
 from matplotlib.tri import Triangulation
 from scipy.spatial import cKDTree
 
+from ..pieces import DEBRIS_AREA, DEBRIS_CELLS
 from ..mesh import QuadMesh
 from .conditions import NO_CONDITIONS, Conditions, bounds, draw_conditions, extent
 from .files import atomic_path
@@ -301,8 +302,6 @@ def plot_velocity(path: str | Path, mesh: QuadMesh, U: np.ndarray, title: str,
 _BROKEN = (0.78, 0.78, 0.78, 1.0)  # colour of the broken cells in plot_fragments
 _DEBRIS = (0.45, 0.45, 0.45, 1.0)  # colour of the pieces too small to be listed
 _LEGEND_PIECES = 12  # pieces listed one by one in the legend of plot_fragments, at most
-DEBRIS_CELLS = 9  # pieces of fewer cells (smaller than 3 x 3 elements) are mesh-scale debris in the picture,
-DEBRIS_AREA = 0.01  # and so are pieces of less than this fraction of the body's area
 _NOISE = 1e-3  # velocity components below this fraction of the largest speed show as 0
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..post.energy import energy_balance
-from ..pieces import cell_mean, find_fragments
+from ..pieces import cell_mean, find_fragments, is_debris
 from ..post.lines import default_heights, lines_csv_text, sample_lines
 from ..post.regime import OPENING, classify, fragment_motions
 from ..post.thermal import Temperature, temperature, thermal_summary
@@ -181,8 +181,17 @@ def regime(result: Result) -> dict:
 
 
 def fragment_dicts(result: Result, fragments) -> list[dict]:
-    """Each fragment's summary: :meth:`Fragment.to_dict` and its motion (:func:`fragment_motions`)."""
-    return [{**f.to_dict(), **m} for f, m in zip(fragments, fragment_motions(result, fragments))]
+    """Each fragment's summary: :meth:`Fragment.to_dict`, its motion (:func:`fragment_motions`)
+    and whether it is mesh-scale debris (:func:`percussion.pieces.is_debris`)."""
+    body = float(result.mesh.cell_areas.sum())
+    return [
+        {**f.to_dict(), **m, "debris": is_debris(f, body)} for f, m in zip(fragments, fragment_motions(result, fragments))
+    ]
+
+
+def _pieces(fragments, body_area: float) -> int:
+    """The pieces that are not mesh-scale debris."""
+    return sum(not is_debris(f, body_area) for f in fragments)
 
 
 def degraded_steps(result: Result) -> dict[str, str]:
@@ -226,6 +235,7 @@ def minima(result: Result, fragments=None) -> list[dict]:
                 "objective": J,
                 "gap": (J - best) / abs(best) if best else 0.0,
                 "n_fragments": len(frags),
+                "n_pieces_without_debris": _pieces(frags, float(r.mesh.cell_areas.sum())),
                 "regime": regime(r)["regime"],
                 "fragments": [
                     {"area": float(f.area), "velocity": [float(v) for v in f.velocity], "motion": m["motion"],
@@ -243,13 +253,15 @@ def ambiguity(points: list[dict]) -> str:
     if not points:
         return ""
     best = points[0]
-    rivals = [p for p in points[1:] if p["gap"] <= AMBIGUITY_GAP and p["n_fragments"] != best["n_fragments"]]
+    # the pieces that are not mesh-scale debris: a cell cut out more or less is no other prediction
+    key = "n_pieces_without_debris"
+    rivals = [p for p in points[1:] if p["gap"] <= AMBIGUITY_GAP and p[key] != best[key]]
     if not rivals:
         return ""
     p = rivals[0]
     return (
         f"start '{p['starts'][0]}' ended {100 * p['gap']:.2g} % above the best J with "
-        f"{p['n_fragments']} piece(s) instead of {best['n_fragments']}: the piece count is not certain"
+        f"{p[key]} piece(s) instead of {best[key]} (mesh-scale debris not counted): the piece count is not certain"
     )
 
 
@@ -329,6 +341,7 @@ def summary(result: Result, fragments=None, temp: Temperature | None = None) -> 
         "history": result.history,
         "energy_balance": energy_balance(result),
         "n_fragments": len(fragments),
+        "n_debris": len(fragments) - _pieces(fragments, float(areas.sum())),
         "fragments": fragment_dicts(result, fragments),
         "fragment_threshold": FRAGMENT_THRESHOLD,
         "damaged_area_fraction": float(areas[~sound].sum() / areas.sum()),
