@@ -1,4 +1,4 @@
-"""Command line: ``percussion run | sweep | scenarios | show``.
+"""Command line: ``percussion run | sweep | calibrate | scenarios | show``.
 
 stdout carries only the result line of a run (and the output of ``scenarios``, ``show``);
 progress (``percussion.progress``), warnings and errors go to stderr.
@@ -79,6 +79,7 @@ def _parser() -> argparse.ArgumentParser:
         "nothing otherwise)",
     )
     _sweep_parser(sub)
+    _calibrate_parser(sub)
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
@@ -152,6 +153,79 @@ def _sweep(args) -> int:
         f"{picture} in {table.out}/"
     )
     return table.exit_code
+
+
+_CALIBRATE_HELP = """\
+Search the falling bar's uncertain parameters (obstacles' lambda_s, mu, lambda, w, c, k
+and a density scale; log-scaled ranges) for the set that best reproduces the paper's
+sequence (SPEC section 5), with Optuna (TPE, seeded). Each trial is two sweeps (heavy
+and light bar over the paper's velocities, on Dask) into DIR/trials/<hash>/, scored by
+percussion.studies.claims (one term per claim, in [0, 1]; the score is their mean).
+Writes to DIR (default results/calibration/):
+  study.db          the Optuna study (SQLite; or the database of --storage)
+  trials.csv        one row per trial: state, score, claims met, parameters, each term,
+                    the pieces of each case, failed cases, wall time, folder
+  best.json         the best trial: parameters, the --set lines of both bars, score,
+                    terms, claims met and missed, and the printed parameters' score
+--trials N is the number of completed trials the study should hold: the same command
+again resumes the study (a killed trial is run again). Exit codes: 0 done, 2 bad input
+or no optuna, 130 interrupted. See docs/calibration.md.
+"""
+
+
+def _calibrate_parser(sub) -> None:
+    ca = sub.add_parser(
+        "calibrate", help="search the falling bar's parameters for the paper's sequence (Optuna, Dask)",
+        description=_CALIBRATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ca.add_argument("--trials", type=int, default=50, metavar="N",
+                    help="completed trials the study should hold (default 50)")
+    ca.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local Dask cluster (default: one per 4 cores, at least 1)")
+    ca.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler instead of a local cluster")
+    ca.add_argument("--out", metavar="DIR", default="results/calibration",
+                    help="output folder (default: results/calibration/)")
+    ca.add_argument("--mesh", metavar="NXxNY", default="100x5", help="the trials' mesh (default 100x5)")
+    ca.add_argument("--storage", metavar="URL",
+                    help="an Optuna storage URL to share one study (default: sqlite:///DIR/study.db)")
+    ca.add_argument("--velocities", metavar="V1,V2,...",
+                    help="falling speeds in m/s for both bars instead of the paper's (heavy 0.5 ... 50, light "
+                    "6.25 ... 50); claims about missing speeds score 0 (for quick checks)")
+    ca.add_argument("--set", metavar="KEY=VALUE", action="append",
+                    help="a solver setting for every case (repeatable; default solver.moves=0)")
+    ca.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    ca.add_argument("--quiet", action="store_true", help="no line per trial on stderr")
+
+
+def _calibrate(args) -> int:
+    say = None if args.quiet else (lambda text: print(f"percussion: {text}", file=sys.stderr, flush=True))
+    from .studies.calibrate import DEFAULT_SETS, CalibrateError, calibrate
+
+    kwargs = {}
+    try:
+        if args.velocities is not None:
+            try:
+                v = [float(x) for x in args.velocities.split(",") if x.strip()]
+            except ValueError:
+                raise CalibrateError(f"--velocities {args.velocities!r}: give speeds in m/s separated by commas") \
+                    from None
+            kwargs = {"heavy_velocities": v, "light_velocities": v}
+        result = calibrate(args.trials, args.out, workers=args.workers, scheduler=args.scheduler, mesh=args.mesh,
+                           storage=args.storage, sets=args.set if args.set is not None else DEFAULT_SETS,
+                           seed=args.seed, say=say, **kwargs)
+    except CalibrateError as exc:
+        print(f"percussion: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("\npercussion: calibration interrupted; run the same command again to resume the study",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    b = result.best
+    best = (f"best trial {b['trial']}: score {b['score']:.3f}, {len(b['met'])} of {len(b['terms'])} claims met"
+            if b else "no completed trial")
+    print(f"percussion: calibrate: {sum(r['state'] == 'COMPLETE' for r in result.rows)} completed trial(s), "
+          f"{result.ran} run now; {best}; trials.csv, best.json in {result.out}/")
+    return EXIT_OK
 
 
 def _progress(args, q_path):
@@ -259,6 +333,8 @@ def main(argv=None) -> int:
             return EXIT_OK
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "calibrate":
+            return _calibrate(args)
         return _run(args)
     except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
