@@ -329,6 +329,8 @@ def test_the_live_line(monkeypatch):
     line = live_line(rec, {"direct": other, "continuation": rec}, counts, 12.34)
     assert line == "  12.3 s  continuation stage 2/6 q=1.5 it 3  J=3.942500e+09  KKT=1.3e-03  |  direct 1/1"
     assert live_line(dict(rec, start="restart"), {}, counts, 0.0).startswith("   0.0 s  restart stage 2 q=1.5")
+    moving = dict(rec, start="coarse+moves", stage=0, q=1.01, move=4)  # the 5th local solve of the moves
+    assert live_line(moving, {}, counts, 1.0).startswith("   1.0 s  coarse+moves stage 1/1 move 5 q=1.01")
     for columns, shown in (("200", "direct 1/1"), ("60", "…")):
         monkeypatch.setenv("COLUMNS", columns)
         stream = io.StringIO()

@@ -39,6 +39,8 @@ def stage_counts(q_path) -> dict[str, int]:
 
 
 def _stage(rec: dict, counts: dict[str, int]) -> str:
+    if "move" in rec:  # a local solve of the non-local moves (solver.moves): its index
+        return f"1/1 move {rec['move'] + 1}"
     n = counts.get(rec["start"])
     return f"{rec['stage'] + 1}/{n}" if n else f"{rec['stage'] + 1}"
 
