@@ -90,8 +90,8 @@ def test_the_coarse_start_is_the_prolonged_coarse_solution_then_the_final_q(coar
     # the same composition by hand: the coarse problem by the coarse starts (direct), the
     # prolongation, then the outer iteration at the final q
     problem = r.problem
-    cproblem = _coarse_problem(sc, problem)
-    assert cproblem.mesh.n_cells == 500
+    cproblem, why = _coarse_problem(sc, problem)
+    assert cproblem.mesh.n_cells == 500 and why == ""
     cbest, _, _ = solve_problem(cproblem, replace(sc.solver, starts=("direct",)), workers=1)
     U = interpolate(cproblem.mesh, cbest.U.reshape(-1, 2), problem.mesh.nodes).ravel()
     beta = np.clip(interpolate(cproblem.mesh, cbest.beta, problem.mesh.nodes), 0.0, problem.beta_before)
@@ -114,7 +114,7 @@ def test_the_coarse_start_keeps_the_clamps_and_the_damage_bound_and_needs_a_coar
     # before between 1500 and 2500 mm, sound elsewhere: the coarse mesh (20 x 2)
     # sees the band's edges elsewhere, so its prolonged β+ exceeds β- next to them
     problem = discretize(sc, mesh=mesh, beta_before=np.where(np.abs(x - 2000.0) <= 500.0, 0.3, 1.0))
-    cproblem = _coarse_problem(sc, problem)
+    cproblem, _ = _coarse_problem(sc, problem)
     state = start_state("coarse", initial_state(problem, sc.solver), sc.solver.q_path)
     assert state.from_coarse
     ready = _from_coarse(problem, sc.solver, state, cproblem)
@@ -131,3 +131,15 @@ def test_the_coarse_start_keeps_the_clamps_and_the_damage_bound_and_needs_a_coar
 def test_a_scenario_on_a_mesh_file_has_no_coarser_mesh():
     bar = percussion.load("falling-bar", [])
     assert coarser(replace(bar, geometry=replace(bar.geometry, kind="mesh", file="bar.vtu"))) is None
+
+
+def test_a_coarse_mesh_that_misses_an_obstacle_leaves_the_start_out_and_says_why():
+    # 10 x 1 cells of 400 mm: the coarse mesh (5 x 1, 800 mm) has no node on the 160 mm end supports
+    sc = percussion.load("falling-bar", ["mesh.nx=10", "mesh.ny=1", 'solver.starts=["coarse"]', "solver.moves=0"])
+    problem = discretize(sc, mesh=build_mesh(sc))
+    coarse, why = _coarse_problem(sc, problem)
+    assert coarse is None and "does not fit the scenario" in why
+    r = percussion.solve(sc)
+    assert r.start == "direct"
+    assert any(w.startswith("the coarse start is left out: the mesh of twice") and "direct start runs instead" in w
+               for w in r.problem.warnings)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -91,24 +92,25 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
 
 
 def _coarse_problem(scenario: Scenario, problem):
-    """The problem on the mesh of twice the element size (:func:`percussion.mesh.coarser`)
-    for the ``coarse`` start, with the state before restricted onto it; ``None`` when there
-    is no coarser mesh or it does not resolve the scenario's boundary conditions."""
+    """``(coarse, why)``: the problem on the mesh of twice the element size
+    (:func:`percussion.mesh.coarser`) for the ``coarse`` start, with the state before
+    restricted onto it, or ``None`` and the reason when there is no coarser mesh or it
+    does not resolve the scenario's boundary conditions."""
     from .mesh import MeshError, coarser
     from .transfer import interpolate
 
     coarse = coarser(scenario)
     if coarse is None:
-        return None
+        return None, "there is no coarser mesh (a mesh file, or a single cell)"
     try:
         mesh = build_mesh(coarse)
         nodes = mesh.nodes
         # (clipped: the shape functions sum to 1 only to rounding)
         beta = np.clip(interpolate(problem.mesh, problem.beta_before, nodes), 0.0, 1.0)
         U = interpolate(problem.mesh, problem.U_before.reshape(-1, 2), nodes)
-        return discretize(coarse, mesh=mesh, beta_before=beta, U_before=U)
-    except (MeshError, ScenarioError):
-        return None
+        return discretize(coarse, mesh=mesh, beta_before=beta, U_before=U), ""
+    except (MeshError, ScenarioError) as exc:
+        return None, f"the mesh of twice the element size does not fit the scenario ({exc})"
 
 
 def solve(
@@ -136,7 +138,13 @@ def solve(
     if earlier is not None:
         beta_before, U_before, T_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
     problem = discretize(scenario, mesh=mesh, beta_before=beta_before, U_before=U_before)
-    coarse = _coarse_problem(scenario, problem) if "coarse" in scenario.solver.starts else None
+    coarse = None
+    if "coarse" in scenario.solver.starts:
+        coarse, why = _coarse_problem(scenario, problem)
+        if coarse is None:  # the user asked for it: say why it does not run
+            left = [s for s in scenario.solver.starts if s != "coarse"]
+            instead = "the other starts run" if left else "the direct start runs instead"
+            problem = replace(problem, warnings=problem.warnings + (f"the coarse start is left out: {why}; {instead}",))
     if isinstance(restart, (str, Path)):
         restart = load_checkpoint(restart)
     scenario_dict = _scenario.to_dict(scenario)
