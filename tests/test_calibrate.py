@@ -166,6 +166,11 @@ def test_heavy_fractures_with_fragmented_zones_over_the_supports():
     # a diffuse zone far from every support does not count
     c[("heavy", 12.5)] = summ(1, zones=[zone(1000, "diffuse")])
     assert term(name, c) == pytest.approx(0.25)
+    # two pieces are a fracture even where no band runs through (a band that stops part-way)
+    c[("heavy", 12.5)] = summ(2, zones=[zone(1000, through=False)])
+    assert term(name, c) == pytest.approx(0.5)
+    c[("heavy", 12.5)] = summ(1, zones=[zone(1000, through=False)])
+    assert term(name, c) == pytest.approx(0.25)
 
 
 def test_heavy_only_fragmentation_over_the_supports_at_25_50():
