@@ -287,6 +287,65 @@ def _write(out: Path, study, meta: dict) -> tuple[list[dict], dict | None]:
     return rows, best
 
 
+def sensitivity(study) -> dict:
+    """Optuna's parameter importances (PED-ANOVA: no extra dependency) of the score and of
+    each claim's term over the completed trials; a target that cannot be assessed (too
+    few trials, a term that never changes) gets the reason instead."""
+    import optuna
+
+    evaluator = optuna.importance.PedAnovaImportanceEvaluator()
+    out = {"evaluator": "optuna.importance.PedAnovaImportanceEvaluator (default settings)", "targets": {}}
+    targets = {"score": None, **{n: (lambda t, n=n: t.user_attrs.get(f"term:{n}", 0.0)) for n in CLAIMS}}
+    from optuna.trial import TrialState
+
+    done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+    for name, target in targets.items():
+        values = {t.value if target is None else target(t) for t in done}
+        if len(values) < 2:
+            out["targets"][name] = f"the same value in every completed trial ({values.pop() if values else 'none'})"
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                imp = optuna.importance.get_param_importances(study, evaluator=evaluator, target=target)
+            out["targets"][name] = {k: float(v) for k, v in imp.items()}
+        except Exception as exc:  # e.g. too few trials
+            out["targets"][name] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
+def plot_history(rows: list[dict], path: Path) -> Path | None:
+    """Each completed trial's score and the best so far, against the trial number."""
+    done = [r for r in rows if r["state"] == "COMPLETE"]
+    if not done:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=100)
+    n = [r["number"] for r in done]
+    v = [r["score"] for r in done]
+    best, run = [], -1.0
+    for x in v:
+        run = max(run, x)
+        best.append(run)
+    ax.plot(n, v, "o", ms=3, color="0.5", label="trial")
+    ax.step(n, best, where="post", color="C0", label="best so far")
+    for r in done:
+        if r.get("enqueued"):
+            ax.annotate(r["enqueued"], (r["number"], r["score"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    ax.set_xlabel("trial")
+    ax.set_ylabel(f"score (mean of {len(CLAIMS)} claims)")
+    ax.set_ylim(0, 1)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def calibrate(
     trials: int = 50,
     out: str | Path = "results/calibration",
@@ -425,6 +484,10 @@ def calibrate(
                             raise CalibrateError(f"three trials in a row failed; see {out}/trials.csv and the "
                                                  "trial folders' run.log")
                     rows, best = _write(out, study, meta)
+        if rows:
+            plot_history(rows, out / "history.png")
+            if sum(r["state"] == "COMPLETE" for r in rows) >= 3:
+                atomic_write_text(out / "importance.json", json.dumps(sensitivity(study), indent=2) + "\n")
     return Calibration(out=out, storage=url, rows=rows, best=best, ran=ran,
                        files={"study": out / "study.db" if local else None, "trials": out / "trials.csv",
                               "best": out / "best.json"})
