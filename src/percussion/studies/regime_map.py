@@ -69,7 +69,7 @@ def _done(row: dict) -> bool:
 
 def _save(fig: Figure, path: Path) -> Path:
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png")
+        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight")  # the labels beside the strip stay in
     return path
 
 
