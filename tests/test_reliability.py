@@ -11,6 +11,9 @@ copy, seen to fail, undone): ``kkt_residual`` without the internal force (every 
 case, every extreme case but "light and slow"); a warm-started velocity step solved to
 1e-3 only; contact reactions × 2; contact normals zeroed. The old form of the extreme
 test, which accepted any not-converged end with a reason, let these through.
+test_the_start_workers_die_with_a_killed_parent fails when the workers do not ask for
+``PR_SET_PDEATHSIG`` (the ``prctl`` call replaced by ``pass``: the coarse start's worker
+outlived its parent).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import random
 import re
 import signal
@@ -500,3 +504,60 @@ def test_no_output_file_contains_nan(tmp_path, capsys):
     assert_invariants_of_summary(s)
     text = (out / "summary.json").read_text()
     assert "NaN" not in text and "Infinity" not in text
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":\t", 1) for line in status.read_text().splitlines() if ":\t" in line)
+        except OSError:
+            continue
+        if fields.get("PPid", "").strip() == str(pid) and not fields.get("State", "").startswith("Z"):
+            out.append(int(status.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in state
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG and /proc are Linux's")
+def test_the_start_workers_die_with_a_killed_parent(tmp_path):
+    """A run killed with SIGKILL cannot stop its workers; they ask the kernel to kill them
+    when their parent dies. The coarse start of an 800 x 40 bar spends about half a minute
+    in its coarse solve without reporting, so only that request ends it at once."""
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import percussion\n"
+        "percussion.solve(percussion.load('falling-bar', ['mesh.nx=800', 'mesh.ny=40', 'solver.moves=0']))\n"
+    )
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = _children(parent.pid)
+        assert len(workers) >= 2, "the two start workers never appeared"
+        time.sleep(1.0)  # inside their first steps (the coarse one in its coarse solve)
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), "a start worker outlived its killed parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        for w in workers:  # orphans of a failed check: do not leave them computing
+            if _alive(w):
+                try:
+                    os.kill(w, signal.SIGKILL)
+                except OSError:
+                    pass
