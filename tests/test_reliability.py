@@ -52,7 +52,11 @@ from percussion.solver.damage import DamageStatus, DamageStep
 FRACTURE = make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, before={"velocity": [0.0, -50000.0]})
 # 40 x 4 cells with a weak cohesion: 4 pieces, ~56 outer iterations (so as many
 # checkpoint writes), about 2 s of solving: long enough for a kill to land mid-run.
-LONG = make(SMALL_BAR, material={"w": 200.0})
+# a run that lasts a few seconds (3.4 s with the default starts on an idle 2-core machine):
+# long enough that a signal sent after its first checkpoint lands while it solves, even
+# when the machine is loaded (at 40 x 4 cells it took 1.1 s, and a loaded CI run once
+# finished before the test's SIGINT)
+LONG = make(SMALL_BAR, material={"w": 200.0}, mesh={"nx": 120, "ny": 12})
 
 def write_toml(folder: Path, scenario, name: str = "scenario.toml") -> Path:
     path = folder / name
