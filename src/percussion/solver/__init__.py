@@ -30,7 +30,6 @@ share one interpreter lock); the parent process writes the checkpoint and the pr
 from __future__ import annotations
 
 import copy
-import ctypes
 import json
 import multiprocessing
 import os
@@ -54,6 +53,7 @@ from .continuation import SolveOutput, SolverFailure, initial_state, run_continu
 from .kernel_sets import preload_kernels
 from ..transfer import interpolate
 from .moves import MoveKind, MoveRecord, polish
+from .processes import die_with_parent, fork_context
 from .report import StartReport, describe_degraded
 from ..scenario.settings import STARTS, SolverSettings
 
@@ -244,24 +244,11 @@ def _run_start(name: str, problem, settings: SolverSettings, state: SolverState,
     emit("done", name, out)
 
 
-def _die_with_parent() -> None:
-    """Ask the kernel to kill this process when its parent dies (Linux ``prctl``
-    ``PR_SET_PDEATHSIG``): a parent killed with SIGKILL cannot terminate its workers, and
-    without this they would compute on, holding the parent's pipes, until their next event."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass  # the parent check in emit() remains
-
-
 def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int, coarse=None) -> None:
     """Body of a worker process: one start, its events sent to the parent (``parent``, the
     process id of the parent when it started the worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    _die_with_parent()
+    die_with_parent()
     if os.getppid() != parent:  # the parent died before the request took effect
         os._exit(1)
 
@@ -280,8 +267,7 @@ def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle, coa
     """One worker process per start; this process handles their events until all end.
     On Ctrl-C (or any exception here) the workers are terminated: the checkpoint holds
     the last state each one reported."""
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    ctx = fork_context()
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
         preload_kernels(settings.interior_point)  # once here, not once per worker
     events = ctx.Queue()
