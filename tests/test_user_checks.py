@@ -27,7 +27,8 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   removed: test_contact_forms_refused[lambda_n without ..., lambda_t without ...];
   ``overrides._drop_replaced_contact_form`` not dropping ``lambda_s``:
   test_anisotropic_obstacles_round_trip_and_override.
-- ``post.regime.fragment_motions``: ``DEFORMS = 0.9`` and ``DEFORMS = 0.01``, the
+- ``post.regime.fragment_motions``: the at-rest exception dropped (``and not at_rest``):
+  test_a_piece_that_is_not_rigid_deforms; ``DEFORMS = 0.9`` and ``DEFORMS = 0.01``, the
   residual test off (``deforms = False``): test_a_piece_that_is_not_rigid_deforms (and the
   no-obstacle case for 0.9 and off); the tangential part ignored (``moving = False``):
   test_motion_by_normal_and_tangential_parts[sliding to the right]; ``t`` flipped: three
@@ -396,6 +397,10 @@ def test_a_piece_that_is_not_rigid_deforms():
     assert m["normal_velocity_range"] == pytest.approx([800.0 - 0.6 * 2500.0, 800.0])
     fragments, (m,) = motions_of(np.column_stack([np.zeros_like(x), 800.0 - 0.05 * bend]))
     assert 0.0 < fragments[0].residual < 0.2 and m["motion"] == "rebounds"
+    # the same bend scaled down below the still speed (1 % of 1000 mm/s) everywhere: the
+    # residual, relative to U+, is as large, but a piece at rest does not deform
+    fragments, (m,) = motions_of(np.column_stack([np.zeros_like(x), 0.005 * (800.0 - bend)]))
+    assert fragments[0].residual > 0.2 and m["motion"] == "stops on the obstacle"
 
 
 def test_a_deforming_piece_without_obstacles_gets_its_speed_range():

@@ -40,7 +40,10 @@ A part is *still* when its magnitude is at most ``STOP`` = 1 % of the reference 
 
 * ``"deforms"`` when the rigid fit does not describe the piece: its ``fit_residual`` is
   above ``DEFORMS`` = 0.2 (20 % of ``U+`` in the L² norm over the piece is not a rigid
-  motion: a bar that bends). One velocity would mislead: ``normal_velocity_range`` gives
+  motion: a bar that bends) and some node of it is not still (a piece at rest whose
+  nodes all move slower than the still speed is not deforming in any sense that matters,
+  however large the residual relative to its tiny ``U+``: the blocks held by clamps).
+  One velocity would mislead: ``normal_velocity_range`` gives
   ``(min, max)`` of ``U+ · n`` over the piece's nodes (``speed_range``, of ``|U+|``, without
   obstacles) and ``normal_velocity`` is None;
 * touching an obstacle: ``"stops on the obstacle"`` (both parts still), ``"slides"``
@@ -247,7 +250,8 @@ def fragment_motions(result, fragments: list[Fragment]) -> list[dict]:
         d = mesh.nodes[nodes] - f.centroid
         r_max = float(np.hypot(d[:, 0], d[:, 1]).max())
         rotation_speed = abs(f.angular_velocity) * r_max
-        deforms = bool(f.residual > DEFORMS)
+        at_rest = float(np.linalg.norm(result.U_plus[nodes], axis=1).max()) <= still
+        deforms = bool(f.residual > DEFORMS) and not at_rest
         info = {
             "touches_obstacles": touches,
             "clamped": bool(np.isin(clamped_nodes, nodes).any()),
