@@ -49,6 +49,7 @@ from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 from ..api import load
 from ..scenario import ScenarioError
+from ..scenario.settings import SolverSettings
 from .cases import Case, parse_vary, plan_cases, scenario_source
 from .display import SweepDisplay
 from .runner import PARTIAL, record_failure, run_case
@@ -98,8 +99,9 @@ class SweepTable:
 
 
 def default_workers() -> int:
-    """One Dask worker per four cores (each case runs its four starts in parallel), at least one."""
-    return max(1, (os.cpu_count() or 1) // 4)
+    """One Dask worker per as many cores as a case runs starts in parallel (the default
+    starts of :class:`~percussion.scenario.settings.SolverSettings`: two), at least one."""
+    return max(1, (os.cpu_count() or 1) // len(SolverSettings().starts))
 
 
 @contextmanager
