@@ -209,7 +209,16 @@ def _storage(optuna, url: str):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.storages.RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S)
+            warnings.simplefilter("ignore", FutureWarning)
+            # a trial whose heartbeat stopped (its command was killed, on any machine) is failed by
+            # the next command and its parameters enqueued again (Optuna >= 4.9 names the callback
+            # heartbeat_stale_trial_callback, older ones failed_trial_callback)
+            retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+            if retry is not None:
+                return optuna.storages.RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                                                  heartbeat_stale_trial_callback=retry(max_retry=1))
+            return optuna.storages.RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                                              failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=1))
     except Exception as exc:  # sqlalchemy: an unknown dialect, a bad URL, a database that cannot be reached
         raise CalibrateError(f"--storage {url}: cannot open it as an Optuna storage ({type(exc).__name__}: {exc})") \
             from None
