@@ -321,3 +321,31 @@ def test_without_optuna_the_command_says_how_to_install_it(tmp_path, capsys, mon
     monkeypatch.setitem(sys.modules, "optuna", None)
     assert main(["calibrate", "--out", str(tmp_path), "--trials", "1"]) == 2
     assert "percussion calibrate needs optuna: pip install 'percussion[calibrate]'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the calibrated built-ins
+
+CALIBRATED = {"obstacles.lambda_s": 3.72, "mu": 20800.0, "lambda": 70.0, "w": 2250.0, "c": 1.01, "k": 2.2,
+              "rho_scale": 263.0}  # trial 59 of the study of docs/calibration.md, 3 digits
+
+
+@pytest.mark.parametrize("name, rho", [("falling-bar-calibrated", 3e-5), ("falling-bar-light-calibrated", 3e-6)])
+def test_the_calibrated_bars_are_the_printed_bars_with_the_studys_values(name, rho):
+    import tomllib
+
+    from percussion.scenario import builtin_text, from_dict, load, to_dict
+
+    cal = to_dict(load(name))
+    printed = to_dict(load(name.replace("-calibrated", "")))
+    assert cal["name"] == name and tomllib.loads(builtin_text(name))["name"] == name
+    m = cal["material"]
+    assert m["rho"] == pytest.approx(rho * CALIBRATED["rho_scale"])
+    assert {k: m[k] for k in ("mu", "lambda", "w", "c", "k")} == {k: CALIBRATED[k] for k in ("mu", "lambda", "w", "c", "k")}
+    assert [o["lambda_s"] for o in cal["obstacles"]] == [3.72] * 3
+    # everything else is the printed bar's: geometry, mesh, supports, velocity, r, q, solver
+    for key in ("geometry", "mesh", "before", "solver", "clamped", "percussions"):
+        assert cal.get(key) == printed.get(key), key
+    assert [(o["segment"], o["normal"], o["gap"]) for o in cal["obstacles"]] == \
+        [(o["segment"], o["normal"], o["gap"]) for o in printed["obstacles"]]
+    assert (m["r"], m["q"]) == (printed["material"]["r"], printed["material"]["q"])
+    assert "#" in builtin_text(name) and "percussion calibrate" in builtin_text(name)

@@ -45,10 +45,12 @@ def unbased(s):
 
 
 def test_the_builtins_are_the_papers_in_its_order():
-    assert builtin_names() == ["falling-bar", "falling-bar-light", "annular-disk", "slab-impact"]
+    # then the calibrated bars (issue 14; their values are checked in tests/test_calibrate.py)
+    assert builtin_names() == ["falling-bar", "falling-bar-light", "annular-disk", "slab-impact",
+                               "falling-bar-calibrated", "falling-bar-light-calibrated"]
 
 
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", list(PAPER))
 def test_every_builtin_loads_round_trips_and_has_the_printed_values(name, tmp_path):
     s = load(name)
     assert s.name == name and s.source == f"{name}.toml"
@@ -94,10 +96,10 @@ def test_ring_contact_is_the_bottom_arc():
 @pytest.fixture(scope="module")
 def coarse():
     """Each built-in, coarse, solved once for the tests of this module."""
-    return {name: solve(load(name, COARSE[name])) for name in builtin_names()}
+    return {name: solve(load(name, COARSE[name])) for name in PAPER}
 
 
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", list(PAPER))
 def test_coarse_builtin_solves_with_energy_and_constraints(coarse, name):
     r = coarse[name]
     assert r.mesh.n_cells <= 250
