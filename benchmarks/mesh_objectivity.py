@@ -8,8 +8,9 @@ energy after / before, the damaged area fraction, the wall time; the damage fiel
 sampled on one common grid (400 × 20 points over the bar, by ``percussion.transfer``) and
 its mean absolute difference to the finest mesh's. The gradient term ``k |∇β|²`` sets the
 lengths ``sqrt(k/w)`` and ``sqrt(k/c)``: printed next to h̄. Writes the table as JSON and a
-picture of the sampled damage maps. ``--quick``: h̄ = 20 and 10 only (about 3 minutes
-on 2 cores; the full run about 15).
+picture of the sampled damage maps. ``--quick``: h̄ = 20 and 10 only (about 2.5 minutes
+on 2 cores); the full run adds h̄ = 5, whose non-local moves on 32,000 elements took more
+than 9 minutes for the printed bar alone before it was stopped.
 """
 
 from __future__ import annotations
