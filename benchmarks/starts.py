@@ -1,7 +1,7 @@
 """Which start reaches the lowest J, case by case (issue 11's case set), and what the
 non-local moves add.
 
-    python benchmarks/starts.py [--quick] [--json FILE] [--table]
+    python benchmarks/starts.py [--quick | --calibrated] [--json FILE] [--table]
 
 Every case is solved once per start (``continuation``, ``direct``, ``convex``,
 ``homotopy``, ``coarse``), each start alone in its own solve (``solver.starts = [name]``, no moves:
@@ -36,6 +36,15 @@ DEFAULTS = {
 COLUMNS = STARTS + tuple(DEFAULTS)
 
 BAR_VELOCITIES = (1.0, 3.125, 6.25, 9.375, 12.5, 25.0, 50.0)  # m/s
+
+
+def calibrated_cases() -> list[tuple[str, str, list[str]]]:
+    """The calibrated bars (issue 14) near the fracture onset and at the light bar's claims."""
+    out = [(f"calibrated heavy {v:g} m/s", "falling-bar-calibrated", [f"before.velocity=[0.0, {-1000.0 * v}]"])
+           for v in (0.5, 1.0, 1.5625, 3.125)]
+    out += [(f"calibrated light {v:g} m/s", "falling-bar-light-calibrated", [f"before.velocity=[0.0, {-1000.0 * v}]"])
+            for v in (6.25, 12.5)]
+    return out
 
 
 def cases(quick: bool) -> list[tuple[str, str, list[str]]]:
@@ -103,7 +112,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", default=str(Path(__file__).with_name("starts.json")))
     ap.add_argument("--table", action="store_true", help="print the table of the --json file again, solving nothing")
+    ap.add_argument("--calibrated", action="store_true",
+                    help="the calibrated bars near the fracture onset instead (default JSON: starts_calibrated.json)")
     args = ap.parse_args()
+    if args.calibrated and args.json == str(Path(__file__).with_name("starts.json")):
+        args.json = str(Path(__file__).with_name("starts_calibrated.json"))
     print(f"machine: {platform.machine()}, python {platform.python_version()}; J relative to the lowest of the row")
     print(f"{'case':28s} " + " ".join(f"{s:>22s}" for s in COLUMNS) + "  winner")
     if args.table:
@@ -112,7 +125,7 @@ def main() -> None:
             _print_row(row)
     else:
         rows = []
-        for label, name, overrides in cases(args.quick):
+        for label, name, overrides in (calibrated_cases() if args.calibrated else cases(args.quick)):
             row = {"case": label, "scenario": name, "overrides": overrides, "starts": {}}
             for start in STARTS:
                 row["starts"][start] = _solve(name, overrides + [f'solver.starts=["{start}"]', "solver.moves=0"])
