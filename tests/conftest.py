@@ -1,5 +1,6 @@
 """Shared scenarios for the solver tests (small meshes: CI on 2 cores)."""
 
+import contextlib
 import copy
 
 import numpy as np
@@ -96,3 +97,16 @@ def check_invariants(result, tol=1e-6):
 @pytest.fixture
 def small_bar():
     return make(SMALL_BAR)
+
+
+@contextlib.contextmanager
+def held_lock(path, holder: str = "pid 1 on elsewhere"):
+    """``flock`` held on ``path`` (which names ``holder``) while the block runs, as
+    another sweep or calibration into the same folder would hold it."""
+    import fcntl
+
+    with open(path, "a+") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.write(holder + "\n")
+        held.flush()
+        yield

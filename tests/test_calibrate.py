@@ -349,3 +349,16 @@ def test_the_calibrated_bars_are_the_printed_bars_with_the_studys_values(name, r
         [(o["segment"], o["normal"], o["gap"]) for o in printed["obstacles"]]
     assert (m["r"], m["q"]) == (printed["material"]["r"], printed["material"]["q"])
     assert "#" in builtin_text(name) and "percussion calibrate" in builtin_text(name)
+
+
+def test_a_second_calibration_into_the_same_folder_is_refused(tmp_path, capsys):
+    from conftest import held_lock
+    from percussion.studies.calibrate import LOCK_FILE
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    with held_lock(out / LOCK_FILE):
+        code = main(["calibrate", "--trials", "1", "--out", str(out), *TINY])
+    err = capsys.readouterr().err
+    assert code == 2 and "is used by another calibration (pid 1 on elsewhere)" in err
+    assert "study.db" not in {p.name for p in out.iterdir()}

@@ -282,14 +282,11 @@ def test_other_parameters_under_the_same_names_are_refused(three, tmp_path):
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
-    import fcntl
+    from conftest import held_lock
 
     out = tmp_path / "busy"
     out.mkdir()
-    with open(out / LOCK_FILE, "a+") as held:
-        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        held.write("pid 1 on elsewhere\n")
-        held.flush()
+    with held_lock(out / LOCK_FILE):
         code = main(["sweep", "falling-bar", "--vary", THREE, *SET_ARGS, "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "is being written by another sweep (pid 1 on elsewhere)" in err

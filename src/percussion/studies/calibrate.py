@@ -30,7 +30,6 @@ material constants × 0.015; ``enqueued = "earlier search"``).
 from __future__ import annotations
 
 import csv
-import fcntl
 import hashlib
 import io
 import json
@@ -47,7 +46,7 @@ from typing import Callable, Iterator, Sequence
 
 from ..output.files import atomic_write_text
 from .claims import CLAIMS, HEAVY_VELOCITIES, LIGHT_VELOCITIES, MET, score
-from .sweep import NEEDS_DISTRIBUTED, SweepError, default_workers, sweep
+from .sweep import NEEDS_DISTRIBUTED, SweepError, default_workers, folder_lock, sweep
 from .table import DONE_STATUSES
 
 __all__ = ["calibrate", "CalibrateError", "Calibration", "PARAMETERS", "NEEDS_OPTUNA", "parse_mesh"]
@@ -158,25 +157,11 @@ def evaluate(params: dict, folder: Path, mesh=(100, 5), heavy_velocities=HEAVY_V
             "not_converged": not_converged, "pieces": pieces}
 
 
-@contextmanager
-def _lock(out: Path) -> Iterator[None]:
-    f = open(out / LOCK_FILE, "a+", encoding="utf-8")
-    try:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.seek(0)
-            raise CalibrateError(
-                f"{out}/ is used by another calibration ({f.read().strip() or 'another process'}); wait for it "
-                "to end, or calibrate into another --out (share one study with --storage)"
-            ) from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"pid {os.getpid()} on {os.uname().nodename}\n")
-        f.flush()
-        yield
-    finally:
-        f.close()
+def _lock(out: Path):
+    return folder_lock(out, LOCK_FILE, lambda holder: CalibrateError(
+        f"{out}/ is used by another calibration ({holder}); wait for it to end, or calibrate into another "
+        "--out (share one study with --storage)"
+    ))
 
 
 @contextmanager

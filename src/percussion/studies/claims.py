@@ -166,12 +166,15 @@ def heavy_3p125_seven_pieces(c: Cases) -> float:
     return pieces(s and s.get("n_fragments"), 7)
 
 
+def _mean_over(c: Cases, bar: str, velocities, term: Callable[[dict], float]) -> float:
+    """The mean of ``term(summary)`` over the cases of ``bar`` at ``velocities`` (0 for a
+    missing or failed case)."""
+    values = [0.0 if (s := _case(c, bar, v)) is None else term(s) for v in velocities]
+    return sum(values) / len(values)
+
+
 def heavy_6p25_12p5_fractures_and_fragmented(c: Cases) -> float:
-    terms = []
-    for v in (6.25, 12.5):
-        s = _case(c, "heavy", v)
-        terms.append(0.0 if s is None else 0.5 * _has_fracture(s) + 0.5 * _diffuse_coverage(s))
-    return sum(terms) / 2
+    return _mean_over(c, "heavy", (6.25, 12.5), lambda s: 0.5 * _has_fracture(s) + 0.5 * _diffuse_coverage(s))
 
 
 def _only_over_supports(s: dict) -> float:
@@ -184,11 +187,7 @@ def _only_over_supports(s: dict) -> float:
 
 
 def heavy_25_50_only_fragmentation(c: Cases) -> float:
-    terms = []
-    for v in (25.0, 50.0):
-        s = _case(c, "heavy", v)
-        terms.append(0.0 if s is None else 0.5 * _diffuse_coverage(s) + 0.5 * _only_over_supports(s))
-    return sum(terms) / 2
+    return _mean_over(c, "heavy", (25.0, 50.0), lambda s: 0.5 * _diffuse_coverage(s) + 0.5 * _only_over_supports(s))
 
 
 def _diffuse_area(s: dict) -> float:

@@ -105,19 +105,17 @@ def default_workers() -> int:
 
 
 @contextmanager
-def _lock(out: Path) -> Iterator[None]:
-    path = out / LOCK_FILE
-    f = open(path, "a+", encoding="utf-8")
+def folder_lock(out: Path, name: str, refused: Callable[[str], Exception]) -> Iterator[None]:
+    """Hold ``flock`` on ``out/name`` (the file names its holder) while the block runs; when
+    another process holds it, raise ``refused(holder)`` at once. The kernel drops the lock
+    when the process dies, however it dies: a killed run leaves no stale lock."""
+    f = open(out / name, "a+", encoding="utf-8")
     try:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             f.seek(0)
-            holder = f.read().strip() or "another process"
-            raise SweepError(
-                f"{out}/ is being written by another sweep ({holder}); wait for it to end, or sweep into "
-                "another --out"
-            ) from None
+            raise refused(f.read().strip() or "another process") from None
         f.seek(0)
         f.truncate()
         f.write(f"pid {os.getpid()} on {os.uname().nodename}\n")
@@ -125,6 +123,12 @@ def _lock(out: Path) -> Iterator[None]:
         yield
     finally:
         f.close()  # releases the lock
+
+
+def _lock(out: Path):
+    return folder_lock(out, LOCK_FILE, lambda holder: SweepError(
+        f"{out}/ is being written by another sweep ({holder}); wait for it to end, or sweep into another --out"
+    ))
 
 
 @contextmanager
