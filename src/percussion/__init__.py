@@ -13,5 +13,6 @@ from .scenario import Scenario, ScenarioError
 __version__ = "0.1.0"
 
 from .studies import sweep  # noqa: E402  (studies sit on top of everything, __version__ included)
+from .studies.reproduction import reproduce  # noqa: E402
 
-__all__ = ["load", "solve", "sweep", "Result", "Scenario", "ScenarioError", "__version__"]
+__all__ = ["load", "solve", "sweep", "reproduce", "Result", "Scenario", "ScenarioError", "__version__"]

@@ -1,4 +1,4 @@
-"""Command line: ``percussion run | sweep | calibrate | scenarios | show``.
+"""Command line: ``percussion run | sweep | calibrate | reproduce | scenarios | show``.
 
 stdout carries only the result line of a run (and the output of ``scenarios``, ``show``);
 progress (``percussion.progress``), warnings and errors go to stderr.
@@ -80,6 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     _sweep_parser(sub)
     _calibrate_parser(sub)
+    _reproduce_parser(sub)
     sub.add_parser("scenarios", help="list the built-in scenarios")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
@@ -228,6 +229,60 @@ def _calibrate(args) -> int:
     return EXIT_OK
 
 
+_REPRODUCE_HELP = """\
+Run the paper's studies and write a report: the heavy and the light falling bar over the
+paper's speeds with the printed and the calibrated parameters, the mesh-objectivity
+study, the ring and the slab, and every claim of SPEC section 5 checked against them.
+Writes to DIR (default results/reproduction/):
+  report.md         the report, with its pictures in img/
+  report.html       the same as one self-contained page (pictures embedded)
+  claims.json/.csv  the claims table: the paper's words, the rule, per parameter set
+                    the term, the verdict and what the product gave
+  run.json          wall time, cases run and kept, the machine
+  runs/             the cases (`percussion sweep` folders)
+The full run uses the paper's meshes (bars 200 x 10; the ring and the slab at their
+scenarios' sizes; about 25 minutes on 2 cores); --quick coarse ones and fewer speeds (a
+few minutes). The same command into the same DIR reuses every finished case. Exit codes:
+0 all converged, 2 bad input, 3 some cases not converged, 4 some failed (the report is
+written in both), 130 interrupted. See docs/reproduction.md.
+"""
+
+
+def _reproduce_parser(sub) -> None:
+    rp = sub.add_parser(
+        "reproduce", help="run the paper's studies and write the report (Markdown and HTML)",
+        description=_REPRODUCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rp.add_argument("--quick", action="store_true", help="coarse meshes and fewer speeds (a few minutes)")
+    rp.add_argument("--out", metavar="DIR", help="output folder (default: results/reproduction/)")
+    rp.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local Dask cluster (default: one per two cores, at least 1)")
+    rp.add_argument("--quiet", action="store_true", help="no progress, no notes (warnings and errors only)")
+
+
+def _reproduce(args) -> int:
+    from .studies.reproduction import ReproduceError, reproduce
+
+    say = None if args.quiet else (lambda text: print(f"percussion: {text}", file=sys.stderr, flush=True))
+    command = "percussion reproduce" + (" --quick" if args.quick else "") + (f" --out {args.out}" if args.out else "")
+    try:
+        r = reproduce(args.quick, args.out, workers=args.workers, progress=None if args.quiet else "log", say=say,
+                      command=command)
+    except ReproduceError as exc:
+        print(f"percussion: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("\npercussion: reproduce interrupted; the finished cases are kept, run the same command again to "
+              "finish", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    t = r.results.timing
+    counts = {p: sum(e[p]["verdict"] == "agrees" for e in r.claims) for p in ("printed", "calibrated")}
+    print(f"percussion: reproduce: {t['ran']} case(s) run, {t['kept']} kept, {t['wall_s']:.0f} s; claims agreeing: "
+          f"printed {counts['printed']} of {len(r.claims)}, calibrated {counts['calibrated']}; report.md, report.html "
+          f"in {r.out}/")
+    return r.exit_code
+
+
 def _progress(args, q_path):
     """The progress display (``percussion.progress``), all on stderr: none with
     ``--quiet``; log lines with ``--progress``; else one live line when stderr is a
@@ -335,6 +390,8 @@ def main(argv=None) -> int:
             return _sweep(args)
         if args.command == "calibrate":
             return _calibrate(args)
+        if args.command == "reproduce":
+            return _reproduce(args)
         return _run(args)
     except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)

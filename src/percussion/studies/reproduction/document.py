@@ -1,0 +1,185 @@
+"""The report as a small document model, written out as Markdown and as one HTML page.
+
+A :class:`Document` is a title and a list of blocks — :class:`Heading`,
+:class:`Paragraph`, :class:`Bullets`, :class:`Table`, :class:`Figure` — built once by
+:mod:`.report` and rendered twice: :func:`to_markdown` (``report.md``, the pictures as
+files beside it) and :func:`to_html` (``report.html``, one self-contained page: the
+pictures embedded as base64 ``data:`` URIs, the style inline, no external file).
+
+Text inside blocks uses three inline marks only, the same in both outputs:
+```code```, ``**bold**`` and ``[text](target)``. In the HTML a link to a web address
+(``http(s)://``) or to an anchor (``#...``) stays a link; a link to a file (another page
+of the repository) becomes its text followed by the path in code, so the page refers to
+no file.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["Document", "Heading", "Paragraph", "Bullets", "Table", "Figure", "to_markdown", "to_html",
+           "inline_html", "anchor"]
+
+
+@dataclass
+class Heading:
+    level: int  # 1 = the title's level; sections use 2 and 3
+    text: str
+
+
+@dataclass
+class Paragraph:
+    text: str
+
+
+@dataclass
+class Bullets:
+    items: list[str]
+
+
+@dataclass
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+    caption: str = ""
+
+
+@dataclass
+class Figure:
+    """A picture: ``path`` (a PNG file; written into the Markdown relative to the
+    report's folder), a caption, the width shown in the HTML (CSS)."""
+
+    path: Path
+    caption: str
+    width: str = "100%"
+
+
+@dataclass
+class Document:
+    title: str
+    blocks: list = field(default_factory=list)
+
+    def add(self, *blocks) -> "Document":
+        self.blocks.extend(blocks)
+        return self
+
+    @property
+    def tables(self) -> list[Table]:
+        return [b for b in self.blocks if isinstance(b, Table)]
+
+    @property
+    def figures(self) -> list[Figure]:
+        return [b for b in self.blocks if isinstance(b, Figure)]
+
+
+def anchor(text: str) -> str:
+    """GitHub's heading anchor: lower case, punctuation other than ``-`` and ``_``
+    removed, spaces to ``-``."""
+    return re.sub(r"[^\w\- ]", "", text.lower()).replace(" ", "-")
+
+
+# ---------------------------------------------------------------- Markdown
+
+def _md_cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def to_markdown(doc: Document, folder: Path) -> str:
+    """The Markdown text of ``doc``; figure paths relative to ``folder`` (the report's)."""
+    out = [f"# {doc.title}", ""]
+    for b in doc.blocks:
+        if isinstance(b, Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, Paragraph):
+            out += [b.text, ""]
+        elif isinstance(b, Bullets):
+            out += [f"* {item}" for item in b.items] + [""]
+        elif isinstance(b, Table):
+            if b.caption:
+                out += [b.caption, ""]
+            out.append("| " + " | ".join(_md_cell(h) for h in b.header) + " |")
+            out.append("|" + "---|" * len(b.header))
+            out += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
+            out.append("")
+        elif isinstance(b, Figure):
+            rel = Path(b.path).resolve().relative_to(Path(folder).resolve()).as_posix()
+            out += [f"![{b.caption}]({rel})", "", f"*{b.caption}*", ""]
+        else:
+            raise TypeError(f"unknown block {type(b).__name__}")
+    return "\n".join(out).rstrip() + "\n"
+
+
+# ---------------------------------------------------------------- HTML
+
+_INLINE = re.compile(r"`([^`]+)`|\*\*(.+?)\*\*|\[([^\]]+)\]\(([^)\s]+)\)")
+
+
+def inline_html(text: str) -> str:
+    """``text`` with its inline marks as HTML, everything else escaped."""
+    parts, pos = [], 0
+    for m in _INLINE.finditer(text):
+        parts.append(html.escape(text[pos:m.start()], quote=False))
+        code, bold, label, target = m.groups()
+        if code is not None:
+            parts.append(f"<code>{html.escape(code, quote=False)}</code>")
+        elif bold is not None:
+            parts.append(f"<strong>{inline_html(bold)}</strong>")
+        elif target.startswith(("http://", "https://", "#")):
+            parts.append(f'<a href="{html.escape(target)}">{inline_html(label)}</a>')
+        else:  # a file of the repository: named, not linked (the page stands alone)
+            parts.append(f"{inline_html(label)} (<code>{html.escape(target, quote=False)}</code>)")
+        pos = m.end()
+    parts.append(html.escape(text[pos:], quote=False))
+    return "".join(parts)
+
+
+_STYLE = """
+body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; max-width: 1100px; margin: 2em auto;
+       padding: 0 1em; line-height: 1.45; color: #222; }
+h1 { border-bottom: 2px solid #ccc; padding-bottom: .2em; }
+h2 { border-bottom: 1px solid #ddd; padding-bottom: .15em; margin-top: 2em; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.88em; }
+th, td { border: 1px solid #ccc; padding: 4px 7px; vertical-align: top; text-align: left; }
+th { background: #f3f3f3; }
+tr:nth-child(even) td { background: #fafafa; }
+code { background: #f2f2f2; padding: 0 3px; border-radius: 3px; font-size: 0.92em; }
+figure { margin: 1.2em 0; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figcaption { font-size: 0.9em; color: #555; font-style: italic; }
+p.caption { font-size: 0.9em; color: #444; margin-bottom: 0.2em; }
+"""
+
+
+def _data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(Path(path).read_bytes()).decode("ascii")
+
+
+def to_html(doc: Document) -> str:
+    """One self-contained HTML page of ``doc`` (pictures embedded)."""
+    out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+           f"<title>{html.escape(doc.title)}</title>", f"<style>{_STYLE}</style>", "</head>", "<body>",
+           f"<h1>{inline_html(doc.title)}</h1>"]
+    for b in doc.blocks:
+        if isinstance(b, Heading):
+            out.append(f'<h{b.level} id="{anchor(b.text)}">{inline_html(b.text)}</h{b.level}>')
+        elif isinstance(b, Paragraph):
+            out.append(f"<p>{inline_html(b.text)}</p>")
+        elif isinstance(b, Bullets):
+            out.append("<ul>" + "".join(f"<li>{inline_html(i)}</li>" for i in b.items) + "</ul>")
+        elif isinstance(b, Table):
+            if b.caption:
+                out.append(f'<p class="caption">{inline_html(b.caption)}</p>')
+            head = "".join(f"<th>{inline_html(h)}</th>" for h in b.header)
+            body = "".join("<tr>" + "".join(f"<td>{inline_html(str(c))}</td>" for c in row) + "</tr>" for row in b.rows)
+            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif isinstance(b, Figure):
+            out.append(f'<figure><img src="{_data_uri(b.path)}" alt="{html.escape(b.caption)}" '
+                       f'style="width: {html.escape(b.width)}"><figcaption>{inline_html(b.caption)}</figcaption></figure>')
+        else:
+            raise TypeError(f"unknown block {type(b).__name__}")
+    out += ["</body>", "</html>"]
+    return "\n".join(out) + "\n"
