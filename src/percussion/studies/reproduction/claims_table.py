@@ -57,10 +57,10 @@ from .. import claims as paper
 from .results import Case, Results
 
 __all__ = ["ClaimRow", "Verdict", "ROWS", "evaluate", "line_verdict", "read_lines", "verdict_word",
-           "FLAT_STEP", "JUMP", "FLAT_FRACTION", "OPENING", "RIGID_RESIDUAL"]
+           "FLAT_STEP", "LINE_JUMP", "FLAT_FRACTION", "OPENING", "RIGID_RESIDUAL"]
 
 FLAT_STEP = 1e-3    # × U-: a step of U+_x between two line samples this small is rigid
-JUMP = 0.05         # × U-: a run of non-rigid steps changing U+_x by this much is a jump
+LINE_JUMP = 0.05         # × U-: a run of non-rigid steps changing U+_x by this much is a jump
 FLAT_FRACTION = 0.7  # the part of a line's steps that must be rigid
 OPENING = 0.01      # × U-/h̄: a band whose mean div U+ reaches it opens (the regime classifier's)
 RIGID_RESIDUAL = 0.05
@@ -304,7 +304,7 @@ def line_verdict(x: np.ndarray, ux: np.ndarray, beta: np.ndarray, speed: float, 
 
     A step between two neighbouring samples is **rigid** when ``|ΔU+_x| ≤ FLAT_STEP ×
     speed`` (a rigid piece has ``U+_x = v_x − ω (y − y_c)``: constant along a horizontal
-    line). A maximal run of non-rigid steps whose total change reaches ``JUMP × speed``
+    line). A maximal run of non-rigid steps whose total change reaches ``LINE_JUMP × speed``
     is a **jump**; it is **at a fracture** when ``β+ ≤ 0.5`` at some sample within ``h``
     of the run. The line scores 1 when it has a jump, every jump is at a fracture and at
     least ``FLAT_FRACTION`` of its steps are rigid; else 0. Returns ``(score, text)``.
@@ -322,7 +322,7 @@ def line_verdict(x: np.ndarray, ux: np.ndarray, beta: np.ndarray, speed: float, 
             j += 1
         runs.append((i, j))  # steps i .. j-1: samples i .. j
         i = j
-    jumps = [(a, b) for a, b in runs if abs(ux[b] - ux[a]) >= JUMP * speed]
+    jumps = [(a, b) for a, b in runs if abs(ux[b] - ux[a]) >= LINE_JUMP * speed]
     at_fracture = [bool(np.any(beta[(x >= x[a] - h) & (x <= x[b] + h)] <= DAMAGED)) for a, b in jumps]
     fraction = float(np.mean(flat)) if len(flat) else 0.0
     ok = bool(jumps) and all(at_fracture) and fraction >= FLAT_FRACTION
@@ -525,7 +525,7 @@ ROWS: list[ClaimRow] = [
              "The horizontal velocity along two horizontal lines jumps at the fractures and is piecewise rigid elsewhere "
              "(Fig. 4).",
              f"lines.csv (y = h/4, 3h/4) and β+ on them: a step |ΔU+_x| ≤ {FLAT_STEP:g} U- is rigid; a run of other "
-             f"steps changing U+_x by ≥ {JUMP:g} U- is a jump, at a fracture when β+ ≤ 0.5 within h̄ of it; a line scores "
+             f"steps changing U+_x by ≥ {LINE_JUMP:g} U- is a jump, at a fracture when β+ ≤ 0.5 within h̄ of it; a line scores "
              f"1 with ≥ 1 jump, all at fractures, ≥ {100 * FLAT_FRACTION:.0f} % of it rigid; heavy 1.5625 and 3.125 m/s, "
              "mean over lines and cases",
              _per_case([("heavy", 1.5625), ("heavy", 3.125)], lines_jump_at_fractures, _lines_text),

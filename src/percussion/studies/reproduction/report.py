@@ -122,7 +122,7 @@ def _intro(doc: Document, results: Results, table: list[dict]) -> None:
         + f" (it is defined for the bars only; the ring and the slab rows have no calibrated set). The calibration "
         f"study scored it {c['score_calibrated']:.3f} with {c['met_calibrated']} of {c['terms']} falling-bar claims met "
         f"on 200 × 10, against {c['score_printed']:.3f} and {c['met_printed']} of {c['terms']} for the printed set "
-        "(docs/calibration.md). It is a set that reproduces more of the *sequence*, not the paper's values: 263 times "
+        "(docs/calibration.md). It is a set that reproduces more of the sequence, not the paper's values: 263 times "
         "denser, μ 42 times larger, c 1,000 times smaller than printed.",
         "**Not mesh-objective**: the lengths of the gradient term, sqrt(k/w) and sqrt(k/c), are far below every element; "
         "the bands are as narrow as the mesh allows (section 4).",
