@@ -10,7 +10,8 @@ each undone):
 
 * ``compression_larger``: ``>`` turned into ``<`` (test_compression_larger_*);
 * ``OPENING`` 0.01 → 0.1 (test_opening_fractures_show_high_div);
-* ``opening_is_high_div``: the rigidity half dropped (``0.5 * rigid`` → ``0.5``);
+* ``opening_is_high_div``: the rigidity factor dropped (``0.5 + 0.5 * rigid`` → ``1.0``), the
+  opening factor dropped (``float(opens) *`` removed);
 * ``line_verdict``: ``all(at_fracture)`` → ``any(at_fracture)``; ``FLAT_FRACTION`` 0.7 → 0.0;
   ``DAMAGED`` 0.5 → 0.05 (test_line_verdict_*);
 * ``well_defined_fractures``: ``== "fractured"`` dropped (only the pieces counted);
@@ -96,7 +97,9 @@ def test_opening_fractures_show_high_div():
     good = summary(3, "fractured", [zone(mode="opening", div=0.02)], [fragment()] * 3)
     assert ct.opening_is_high_div(case(good)) == 1.0
     low = summary(3, "fractured", [zone(mode="closed", div=0.005)], [fragment()] * 3)
-    assert ct.opening_is_high_div(case(low)) == 0.5
+    assert ct.opening_is_high_div(case(low)) == 0.0  # rigid pieces, but no band opens
+    partial = summary(3, "fractured", [zone(mode="opening", div=0.02, through=False)], [fragment()] * 3)
+    assert ct.opening_is_high_div(case(partial)) == 0.0
     bent = summary(3, "fractured", [zone(mode="opening", div=0.02)], [fragment(residual=0.3)] * 3)
     assert ct.opening_is_high_div(case(bent)) == 0.5
     nothing = summary(1, "not fractured", [], [fragment(residual=0.3)])

@@ -21,10 +21,10 @@ for the horizontal-velocity lines on ``lines.csv`` and ``result.vtu``):
 * **horizontal-velocity lines** (heavy 1.5625 and 3.125 m/s, Fig. 4): see
   :func:`line_verdict`; per case the mean over its lines; mean of the two;
 * **opening fractures show as high div U+** (the cases of Figs. 5, 7, 10, 12: heavy
-  1.5625, 3.125, light 6.25, 12.5 m/s): per case 0.5 when some through band opens (mean
-  div U+ ≥ 0.01 V/h̄, ``mode`` ``opening``) plus 0.5 when every piece is rigid (fit
-  residual ≤ 0.05, so div U+ ≈ 0 outside the bands and the opening bands are where it is
-  high); mean of the cases;
+  1.5625, 3.125, light 6.25, 12.5 m/s): per case 0 without a through band that opens
+  (mean div U+ ≥ 0.01 V/h̄, ``mode`` ``opening``); with one, 0.5, and 1 when every piece
+  is also rigid (fit residual ≤ 0.05, so div U+ ≈ 0 outside the bands and the opening
+  bands are where it is high); mean of the cases;
 * **the light bar's central crack** (light 6.25 and 12.5 m/s): per case 1 when the bar is
   in at least two pieces and a piece touching the central support only rebounds; the
   causality ("induced by the rebound") is judged from the pictures;
@@ -254,7 +254,7 @@ def opening_is_high_div(case: Case) -> float:
     opens = any(z.get("kind") == "band" and z.get("through") and float(z.get("mean_div_U_plus") or 0.0) * h / v >= OPENING
                 for z in paper._zones(s))
     rigid = all(float(f.get("fit_residual") or 0.0) <= RIGID_RESIDUAL for f in s.get("fragments") or [] if not f.get("debris"))
-    return 0.5 * opens + 0.5 * rigid
+    return float(opens) * (0.5 + 0.5 * rigid)
 
 
 def _div_text(case: Case, v: float) -> str:
@@ -531,8 +531,8 @@ ROWS: list[ClaimRow] = [
              _per_case([("heavy", 1.5625), ("heavy", 3.125)], lines_jump_at_fractures, _lines_text),
              {"printed": _ONSET + ": one rigid piece, no jump", "calibrated": ""}),
     ClaimRow("heavy_light_opening_div", f"{H}, {L}", "Opening fractures show as high div U+ (Figs. 5, 7, 10, 12).",
-             f"per case 0.5 [a through band with mean div U+ ≥ {OPENING:g} U-/h̄] + 0.5 [every piece rigid: fit residual "
-             f"≤ {RIGID_RESIDUAL:g}, so div U+ ≈ 0 elsewhere]; heavy 1.5625, 3.125, light 6.25, 12.5 m/s, mean",
+             f"per case [a through band with mean div U+ ≥ {OPENING:g} U-/h̄] × (0.5 + 0.5 [every piece rigid: fit "
+             f"residual ≤ {RIGID_RESIDUAL:g}, so div U+ ≈ 0 elsewhere]); heavy 1.5625, 3.125, light 6.25, 12.5 m/s, mean",
              _per_case([("heavy", 1.5625), ("heavy", 3.125), ("light", 6.25), ("light", 12.5)], opening_is_high_div,
                        _div_text),
              {"printed": _ONSET + "; " + _LIGHT, "calibrated": ""}),
