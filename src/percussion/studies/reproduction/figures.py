@@ -55,7 +55,7 @@ def damage_columns(path: str | Path, title: str, velocities: Sequence[float], co
     from matplotlib.tri import Triangulation
 
     n, m = len(velocities), len(columns)
-    col_w, left, gap_x, row_h, gap_y, top, bottom = 5.2, 0.8, 0.25, 0.26, 0.34, 0.75, 0.7
+    col_w, left, gap_x, row_h, gap_y, top, bottom = 5.2, 0.8, 0.25, 0.26, 0.34, 0.75, 0.95
     width = left + m * col_w + (m - 1) * gap_x + 0.15
     height = top + bottom + n * row_h + n * gap_y
     fig = Figure(figsize=(width, height))
@@ -86,7 +86,7 @@ def damage_columns(path: str | Path, title: str, velocities: Sequence[float], co
             ax.set_xlim(lo[0], hi[0])
             ax.set_ylim(lo[1], hi[1])
     if mappable is not None:
-        cax = fig.add_axes(((width / 2 - 2.0) / width, 0.3 / height, 4.0 / width, 0.1 / height))
+        cax = fig.add_axes(((width / 2 - 2.0) / width, 0.5 / height, 4.0 / width, 0.1 / height))
         fig.colorbar(mappable, cax=cax, orientation="horizontal", label=DAMAGE_LABEL)
     path = Path(path)
     with atomic_path(path) as tmp:

@@ -194,7 +194,12 @@ def _earlier_runs(path: Path, plan: str) -> list[dict]:
         earlier = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return []
-    return list(earlier.get("runs") or []) if earlier.get("plan") == plan else []
+    if earlier.get("plan") not in (plan, None):
+        return []
+    if "runs" in earlier:
+        return list(earlier["runs"])
+    keys = ("command", "date", "wall_s", "ran", "kept", "workers", "load_average")  # a run.json of one command
+    return [{k: earlier[k] for k in keys if k in earlier}] if "wall_s" in earlier else []
 
 
 def _single(scenario: str, size: float | None, sets: Sequence[str], out: Path, common: dict):
