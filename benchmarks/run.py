@@ -16,6 +16,11 @@ Prints, and writes as JSON:
    by SciPy's ``minimize`` (trust-constr) on a smoothed version; objectives and their gaps.
    SciPy runs only with ``--with-scipy``, on a coarse 40 × 2 mesh (h̄ = 100).
 
+   then the same 12.5 m/s cases on the **previous path** (``--previous``, default
+   ``solver.interior_point.refinement=1``: one round of iterative refinement of every
+   corrector, the default before issue 10's second step), with the ratio of the times and
+   the difference of ``J``;
+
 3. the full problem at 12.5 m/s on the first two mesh sizes with the
    convex–concave procedure of SPEC §3 done by Clarabel (``solver.velocity_solver =
    "clarabel"``, same starts and outer iterations): time and ``J`` against ours.
@@ -44,6 +49,11 @@ def _mesh(h: float) -> list[str]:
     return [f"mesh.nx={int(round(4000 / h))}", f"mesh.ny={int(round(200 / h))}"]
 
 
+def _cpu() -> float:
+    """User + system CPU seconds of this process and of its children that have finished."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
 def _case(args) -> dict:
     """One full solve in this (fresh) process."""
     h, overrides, extra = args
@@ -55,9 +65,9 @@ def _case(args) -> dict:
     scenario = percussion.load("falling-bar", _mesh(h) + overrides + list(extra))
     problem = discretize(scenario)
     tf, ts, linear = time_factorization(velocity_matrix(problem))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     result = percussion.solve(scenario)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu() - c0
     stages: dict = {}
     for rec in result.history:
         key = f"{rec['start']} q={rec['q']:g}"
@@ -69,6 +79,8 @@ def _case(args) -> dict:
         "unknowns": int(problem.free_dofs.size),
         "gauss_points": int(problem.rule.n_points),
         "wall_time_s": wall,
+        # CPU time of this process and its (finished) start workers: less sensitive to other load
+        "cpu_time_s": cpu,
         # the starts run in worker processes: the largest of this process and its children
         "peak_memory_mib": max(resource.getrusage(who).ru_maxrss for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024.0,
         "velocity_solver": scenario.solver.velocity_solver,
@@ -98,7 +110,7 @@ def _run(ctx, h, overrides, extra) -> dict:
     r = queue.get()
     proc.join()
     print(f"{r['h']:4g} {r['velocity']:7g} {r['elements']:8d} {r['unknowns']:8d} {r['gauss_points']:6d} "
-          f"{r['wall_time_s']:8.1f} {r['peak_memory_mib']:6.0f} {r['outer_iterations']:5d} "
+          f"{r['wall_time_s']:8.1f} {r['cpu_time_s']:8.1f} {r['peak_memory_mib']:6.0f} {r['outer_iterations']:5d} "
           f"{r['conic_iterations']:6d} {r['factorization_s']:9.4f} {r['back_substitution_s']:9.5f} "
           f"{r['multiple']:7.0f} {r['objective']:13.6e} {r['kkt_residual']:8.1e}  {r['velocity_solver']}", flush=True)
     print(f"      iterations per stage: {r['iterations_per_stage']}")
@@ -191,6 +203,9 @@ def main() -> None:
     ap.add_argument("--skip-full", action="store_true", help="only the convex sub-problem")
     ap.add_argument("--skip-peer", action="store_true", help="without the Clarabel runs of the full problem")
     ap.add_argument("--skip-convex", action="store_true", help="without the convex sub-problem")
+    ap.add_argument("--previous", action="append", metavar="KEY=VALUE",
+                    help="the scenario overrides of the previous path, compared at 12.5 m/s "
+                         "(repeatable; default solver.interior_point.refinement=1); 'none' skips it")
     ap.add_argument("--with-scipy", action="store_true",
                     help="add SciPy trust-constr on a 40 x 2 mesh (it did not finish in 15 minutes here)")
     args = ap.parse_args()
@@ -198,7 +213,7 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {mp.cpu_count()} CPUs, python {platform.python_version()}")
     out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "full": [], "peer": [], "convex": []}
     if not args.skip_full:
-        print(f"\n{'h':>4s} {'V mm/s':>7s} {'elements':>8s} {'unknowns':>8s} {'gauss':>6s} {'wall s':>8s} {'MiB':>6s} "
+        print(f"\n{'h':>4s} {'V mm/s':>7s} {'elements':>8s} {'unknowns':>8s} {'gauss':>6s} {'wall s':>8s} {'CPU s':>8s} {'MiB':>6s} "
               f"{'outer':>5s} {'conic':>6s} {'factor s':>9s} {'solve s':>9s} {'x(f+s)':>7s} {'J':>13s} {'KKT':>8s}")
         ctx = mp.get_context("spawn")
         for overrides in (BAR_12_5, BAR_1_56):
@@ -210,6 +225,21 @@ def main() -> None:
                 print(f"      growth {a['elements']} -> {b['elements']} elements: time ~ N^{exponent:.2f}")
                 b["growth_exponent"] = exponent
             out["full"] += rows
+        previous = args.previous or ["solver.interior_point.refinement=1"]
+        if previous != ["none"]:
+            print(f"\nthe previous path ({', '.join(previous)}), same cases:")
+            out["previous"] = {"overrides": previous, "rows": []}
+            for h in sizes:
+                old_row = _run(ctx, h, BAR_12_5, tuple(previous))
+                ours = next(r for r in out["full"] if r["h"] == h and r["velocity"] == 12500.0)
+                old_row["time_ratio"] = ours["wall_time_s"] / old_row["wall_time_s"]
+                old_row["J_relative_to_ours"] = (old_row["objective"] - ours["objective"]) / abs(ours["objective"])
+                old_row["cpu_ratio"] = ours["cpu_time_s"] / old_row["cpu_time_s"]
+                print(f"      h = {h:g}: this path takes {old_row['time_ratio']:.2f} x the previous one's wall time, "
+                      f"{old_row['cpu_ratio']:.2f} x its CPU time "
+                      f"({ours['conic_iterations']} against {old_row['conic_iterations']} IP iterations), "
+                      f"the previous J {old_row['J_relative_to_ours']:+.2e} relative to ours")
+                out["previous"]["rows"].append(old_row)
         if not args.skip_peer:
             print("\nthe convex-concave procedure with Clarabel (SPEC §3: every velocity step one Clarabel solve):")
             for h in sizes[:2]:

@@ -13,8 +13,8 @@ from percussion.discrete import discretize
 from percussion.functional import strain_rate_norm
 from percussion.solver import velocity as velocity_module
 from percussion.solver.cones import NTScaling, jdet, jordan, jordan_solve, max_step_soc
-from percussion.solver.interior_point import IPMFailure, IPMStatus
-from percussion.solver.report import start_report
+from percussion.solver.interior_point import ConeQPSolver, IPMFailure, IPMStatus
+from percussion.solver.report import describe_degraded, start_report
 from percussion.solver.velocity import VelocityRoute, VelocityStep
 
 
@@ -144,6 +144,31 @@ def test_a_failing_interior_point_falls_back_to_clarabel(monkeypatch):
     assert report["degraded"] and report["routes"][VelocityRoute.CLARABEL_FALLBACK] == len(r.history)
     plain = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
     assert r.objective == plain.objective  # every step went to Clarabel
+
+
+def test_a_step_that_fails_without_refinement_is_solved_again_with_it(monkeypatch):
+    """When the interior point fails without iterative refinement (the default), the step
+    is solved again with ``retry_refinement`` rounds before any Clarabel fallback: the run
+    is then the run with refinement throughout, to the bit, every step on the route
+    'interior point, refined', the failed attempts' factorizations counted."""
+    original = ConeQPSolver.solve
+
+    def fail_unrefined(self, *args, refinement=None, **kwargs):
+        if (self.settings.refinement if refinement is None else refinement) == 0:
+            raise IPMFailure("forced", iterations=5)
+        return original(self, *args, refinement=refinement, **kwargs)
+
+    scenario = make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"]})
+    refined = solve(make(SMALL_BAR, mesh={"nx": 20, "ny": 2}, solver={"starts": ["direct"], "interior_point": {"refinement": 1}}))
+    monkeypatch.setattr(ConeQPSolver, "solve", fail_unrefined)
+    r = solve(scenario)
+    assert r.converged and r.objective == refined.objective
+    assert np.array_equal(r.U, refined.U) and np.array_equal(r.beta, refined.beta)
+    assert all(rec["velocity_route"] == VelocityRoute.INTERIOR_POINT_REFINED for rec in r.history)
+    assert [rec["ip_iterations"] for rec in r.history] == [rec["ip_iterations"] + 5 for rec in refined.history]
+    report = r.starts[0]["report"]
+    assert not report["degraded"] and report["routes"][VelocityRoute.INTERIOR_POINT_REFINED] == len(r.history)
+    assert "solved again with iterative refinement" in describe_degraded(report)
 
 
 def test_both_velocity_solvers_reach_the_same_collision():

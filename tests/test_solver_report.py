@@ -96,8 +96,9 @@ def test_a_run_that_fell_back_says_so(monkeypatch, tmp_path, capsys):
     report = start["report"]
     n = report["velocity_steps"]
     assert n == start["iterations"] > 0
-    assert report["routes"] == {"interior point": 0, "clarabel": 0, "clarabel fallback": n, "clarabel redo": 0}
-    assert report["degraded"] and report["ip_iterations"] == 3 * n
+    assert report["routes"] == {"interior point": 0, "interior point, refined": 0, "clarabel": 0, "clarabel fallback": n, "clarabel redo": 0}
+    # both attempts, without and with iterative refinement, failed after 3 factorizations
+    assert report["degraded"] and report["ip_iterations"] == 6 * n
     assert start["conic_iterations"] == report["ip_iterations"] + report["clarabel_iterations"]
     assert summary["degraded"]["direct"].startswith(f"{n} of {n} velocity steps fell back to Clarabel")
     assert f"start 'direct' took degraded steps: {n} of {n} velocity steps fell back to Clarabel" in captured.err
@@ -237,12 +238,12 @@ def test_the_solver_table_maps_onto_the_settings_with_one_set_of_defaults(tmp_pa
 
 def test_a_nested_setting_changes_what_the_solver_does():
     """interior_point.max_iterations = 2 makes every interior-point step fail: each one
-    falls back to Clarabel after its two factorizations."""
+    falls back to Clarabel after its two factorizations and two more with refinement."""
     s = make(SMALL_BAR, mesh={"nx": 10, "ny": 2}, solver={"starts": ["direct"], "interior_point": {"max_iterations": 2}})
     from percussion import solve
 
     r = solve(s)
-    assert all(rec["velocity_route"] == VelocityRoute.CLARABEL_FALLBACK and rec["ip_iterations"] == 2 for rec in r.history)
+    assert all(rec["velocity_route"] == VelocityRoute.CLARABEL_FALLBACK and rec["ip_iterations"] == 4 for rec in r.history)
 
 
 def test_the_distinct_minima_are_listed_and_a_close_rival_with_other_pieces_is_flagged():

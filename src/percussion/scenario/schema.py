@@ -291,6 +291,7 @@ _SECTIONS: dict[str, _Section] = {
                         "cold_dual_floor": _Key(_float, rule=_POSITIVE),
                         "warm_shift": _Key(_float, rule=_POSITIVE),
                         "refinement": _Key(_int, rule=_NON_NEGATIVE),
+                        "retry_refinement": _Key(_int, rule=_NON_NEGATIVE),
                         "rigid": _Key(_float, rule=_NON_NEGATIVE),
                         "balance": _Key(_float, rule=_POSITIVE),
                         "sigma_min": _Key(_float, rule=_CLOSED_UNIT),

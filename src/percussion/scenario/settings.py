@@ -70,7 +70,12 @@ class InteriorPointSettings:
     at least ``cold_dual_floor`` times their mean; ``warm_shift``: the same
     for a start from the previous step's duals, which are pushed inside their cones by
     it (times their mean size); ``refinement``: rounds of iterative refinement of the
-    corrector on the unreduced Newton system; ``rigid``: scaled strain-rate norm below
+    corrector on the unreduced Newton system — none by default: on every case measured
+    (``docs/performance.md``) a round changed no iteration count and ``J`` by at most
+    1e-8 relative, at the cost of a back-substitution and the residual products, a fifth
+    of an iteration's time; ``retry_refinement``: the rounds of a second attempt at a step
+    whose interior point failed with fewer (before the step goes to Clarabel);
+    ``rigid``: scaled strain-rate norm below
     which a point counts as rigid in the convergence test (its t-stationarity
     ``φ'(t) = z0`` involves ``t^(q−1)``, which cannot be met in floating point as
     ``t → 0``) — a numerical threshold of the method, far below
@@ -95,7 +100,8 @@ class InteriorPointSettings:
     cold_shift: float = 1e-2
     cold_dual_floor: float = 1e-3
     warm_shift: float = 1e-3
-    refinement: int = 1
+    refinement: int = 0
+    retry_refinement: int = 1
     rigid: float = 1e-11
     balance: float = 100.0
     sigma_min: float = 0.1

@@ -135,7 +135,7 @@ def run_continuation(
                 sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=tol_ip)
                 U_new, dmg, J = _damage_and_objective(stage_problem, damage, sol, q, beta)
                 if (
-                    sol.route is VelocityRoute.INTERIOR_POINT
+                    sol.route in (VelocityRoute.INTERIOR_POINT, VelocityRoute.INTERIOR_POINT_REFINED)
                     and sol.status is IPMStatus.ALMOST_SOLVED
                     and J - state.objective_previous > settings.jump * abs(state.objective_previous)
                 ):

@@ -232,6 +232,7 @@ class ConeQPSolver:
         x0: np.ndarray,
         tol: float | None = None,
         warm: tuple[np.ndarray, np.ndarray] | None = None,
+        refinement: int | None = None,
     ) -> IPMResult:
         """Minimize with ``φ_g(t) = a_g t + b_g t^q`` from the primal guess ``x0`` (any
         point: the inequalities may be violated there) to the merit ``tol`` (default
@@ -241,9 +242,11 @@ class ConeQPSolver:
         ``warm = (z, y)``, the duals of a neighbouring problem (the previous outer
         iteration's), starts the duals there, pushed inside their cones, and the primal
         cone and slack variables ``warm_shift`` from the boundary: the barrier then starts
-        near the end of the previous solve instead of at its beginning."""
+        near the end of the previous solve instead of at its beginning. ``refinement``
+        (default ``settings.refinement``): rounds of iterative refinement of each corrector."""
         qp, ng, st, kern = self.qp, self.ng, self.settings, self.kernels
         tol = st.tolerance if tol is None else tol
+        refinement = st.refinement if refinement is None else refinement
         q = qp.q
         a = np.array(np.broadcast_to(a, (ng,)), dtype=np.float64)  # contiguous and writable,
         b = np.array(np.broadcast_to(b, (ng,)), dtype=np.float64)  # as the kernels are compiled for
@@ -364,7 +367,7 @@ class ConeQPSolver:
                 # let μ run to zero ahead of feasibility
                 sigma = max(sigma, st.sigma_min)
             rc_l = -sl * y - dsl * dy + sigma * mu
-            dx, ds, dz, dsl, dy = direction(kern.complementarity_rhs(sc, ds, dz, sigma * mu), rc_l, st.refinement)
+            dx, ds, dz, dsl, dy = direction(kern.complementarity_rhs(sc, ds, dz, sigma * mu), rc_l, refinement)
             alpha = min(1.0, st.step_fraction * kern.max_step(s, ds, z, dz, sl, dsl, y, dy))
             # rounding can put a point just outside a cone whose boundary it approaches:
             # shorten the step until every cone variable is strictly inside

@@ -4,7 +4,9 @@ Computed from the history records of :func:`percussion.solver.continuation.run_c
 (which the checkpoint keeps), so a resumed start reports its whole path. A start is
 *degraded* when any of its steps left the normal route: an interior-point step that fell
 back to Clarabel, one redone by Clarabel after ``J`` rose, a damage step that hit its
-limits short of stationarity. Steps accepted as *almost solved* (the solver stalled at
+limits short of stationarity. A step whose interior point failed without iterative
+refinement and was then solved with it (``interior point, refined``) is exact, not
+degraded, and is counted and named apart. Steps accepted as *almost solved* (the solver stalled at
 the limit of the arithmetic below ``almost_tolerance``, short of ``tolerance``) are
 counted apart: they are common at the end of a fracture run, and the KKT residual of the
 answer, computed independently, says whether they matter.
@@ -75,6 +77,8 @@ def describe_degraded(report: StartReport | dict) -> str:
         parts.append(f"{routes[VelocityRoute.CLARABEL_FALLBACK]} of {n} velocity steps fell back to Clarabel")
     if routes[VelocityRoute.CLARABEL_REDO]:
         parts.append(f"{routes[VelocityRoute.CLARABEL_REDO]} redone by Clarabel after J rose")
+    if routes.get(VelocityRoute.INTERIOR_POINT_REFINED):
+        parts.append(f"{routes[VelocityRoute.INTERIOR_POINT_REFINED]} solved again with iterative refinement")
     if r["almost_solved"]:
         parts.append(f"{r['almost_solved']} accepted as almost solved")
     if r["damage_limit"]:

@@ -47,6 +47,7 @@ class VelocityRoute(StrEnum):
     """Which solver gave a velocity step, and why."""
 
     INTERIOR_POINT = "interior point"  # the structured method (the default)
+    INTERIOR_POINT_REFINED = "interior point, refined"  # it failed; solved again with refinement
     CLARABEL = "clarabel"  # velocity_solver = "clarabel": the general solver by choice
     CLARABEL_FALLBACK = "clarabel fallback"  # the interior point failed
     CLARABEL_REDO = "clarabel redo"  # an almost-solved interior point made J rise
@@ -236,20 +237,37 @@ class VelocityStep:
         try:
             return self.solve_structured(beta, tangent, U_guess, warm, tol)
         except IPMFailure as exc:
+            failure, iterations = exc, exc.iterations
+        ip = self.settings.interior_point
+        if ip.retry_refinement > ip.refinement:
+            # a second attempt with iterative refinement of every corrector, for a step whose
+            # Newton systems were solved too inexactly (numerically singular rigid zones)
             try:
-                sol = self.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_FALLBACK)
-            except SolverFailure as fallback:
-                raise SolverFailure(f"the interior point failed ({exc}), then {fallback}") from None
-            sol.ip_iterations = exc.iterations
-            sol.note = f"the interior point failed: {exc}"
-            return sol
+                sol = self.solve_structured(beta, tangent, U_guess, warm, tol, refinement=ip.retry_refinement)
+            except IPMFailure as exc:
+                iterations += exc.iterations
+                failure = IPMFailure(f"{failure}; with {ip.retry_refinement} round(s) of refinement: {exc}", iterations)
+            else:
+                sol.route = VelocityRoute.INTERIOR_POINT_REFINED
+                sol.ip_iterations += iterations
+                sol.note = f"the interior point failed ({failure}); solved with {ip.retry_refinement} round(s) of refinement"
+                return sol
+        try:
+            sol = self.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_FALLBACK)
+        except SolverFailure as fallback:
+            raise SolverFailure(f"the interior point failed ({failure}), then {fallback}") from None
+        sol.ip_iterations = iterations
+        sol.note = f"the interior point failed: {failure}"
+        return sol
 
-    def solve_structured(self, beta, tangent, U_guess=None, warm=None, tol=None) -> VelocitySolution:
+    def solve_structured(self, beta, tangent, U_guess=None, warm=None, tol=None, refinement=None) -> VelocitySolution:
+        """The structured interior point alone (``refinement``: rounds of iterative
+        refinement, default the settings'); raises :class:`IPMFailure` when it fails."""
         a, b = self.point_costs(beta, tangent)
         U0 = self.problem.U_before if U_guess is None else U_guess
         if self._ipm is None:
             self._ipm = ConeQPSolver(self.qp, self.settings.interior_point)
-        res = self._ipm.solve(a, b, U0 / self.V, tol=tol, warm=warm)
+        res = self._ipm.solve(a, b, U0 / self.V, tol=tol, warm=warm, refinement=refinement)
         if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
             raise IPMFailure("non-finite solution", res.iterations)
         p = self.problem
