@@ -8,6 +8,8 @@ as in a fixture, gets none) and returns the document; its tables come from the c
 
 from __future__ import annotations
 
+import math
+
 from collections import Counter
 from pathlib import Path
 
@@ -185,9 +187,9 @@ def _objectivity(doc: Document, results: Results, folder: Path, table: list[dict
     doc.add(Paragraph(f"The heavy bar at 5 m/s on h̄ = {', '.join(f'{s:g}' for s in results.plan.objectivity_sizes)} mm "
                       "with both parameter sets, and the ring at element sizes "
                       f"{', '.join(f'{s:g}' for s in results.plan.objectivity_ring_sizes)} mm; each β+ sampled on one "
-                      "400 × 20 grid over the bar (`percussion.studies.objectivity`). The paper's h̄/4 = 5 mm (32,000 "
-                      "elements) is not run: its non-local moves took more than 9 minutes for one bar on this machine "
-                      "(docs/mesh_objectivity.md)."))
+                      "400 × 20 grid over the bar (`percussion.studies.objectivity`)."
+                      + ("" if any(math.isclose(s, 5.0) for s in results.plan.objectivity_sizes) else
+                         " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan.")))
     out = []
     for r in rows:
         name = f"{'bar' if r['study'] == 'bar' else 'ring'}, {r['parameters']}"
