@@ -189,7 +189,9 @@ def _objectivity(doc: Document, results: Results, folder: Path, table: list[dict
                       f"{', '.join(f'{s:g}' for s in results.plan.objectivity_ring_sizes)} mm; each β+ sampled on one "
                       "400 × 20 grid over the bar (`percussion.studies.objectivity`)."
                       + ("" if any(math.isclose(s, 5.0) for s in results.plan.objectivity_sizes) else
-                         " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan.")))
+                         " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan: the non-local moves, one "
+                         "local solve at a time, take more than 15 minutes per bar on that mesh here; "
+                         "docs/mesh_objectivity.md has the three meshes without the moves.")))
     out = []
     for r in rows:
         name = f"{'bar' if r['study'] == 'bar' else 'ring'}, {r['parameters']}"
