@@ -190,7 +190,7 @@ def _objectivity(doc: Document, results: Results, folder: Path, table: list[dict
                       "400 × 20 grid over the bar (`percussion.studies.objectivity`)."
                       + ("" if any(math.isclose(s, 5.0) for s in results.plan.objectivity_sizes) else
                          " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan: the non-local moves, one "
-                         "local solve at a time, take more than 15 minutes per bar on that mesh here; "
+                         "local solve at a time, took more than 15 minutes for the printed bar on that mesh here; "
                          "docs/mesh_objectivity.md has the three meshes without the moves.")))
     out = []
     for r in rows:
