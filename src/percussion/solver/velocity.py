@@ -230,8 +230,11 @@ class VelocityStep:
         """The exact minimizer of the convexified step, by the structured interior-point
         method started from ``U_guess`` (default ``U-``) and the duals ``warm`` of the
         previous step (see :meth:`ConeQPSolver.solve`) to the merit ``tol`` (default:
-        the interior point's ``tolerance``); if that fails, by Clarabel (route
-        :attr:`VelocityRoute.CLARABEL_FALLBACK`, the failed attempt's iterations kept)."""
+        the interior point's ``tolerance``); if that fails, by the interior point again with
+        ``retry_refinement`` rounds of iterative refinement (route
+        :attr:`VelocityRoute.INTERIOR_POINT_REFINED`), and if that fails too, by Clarabel
+        (route :attr:`VelocityRoute.CLARABEL_FALLBACK`); the failed attempts' iterations
+        are kept in the count."""
         if self.method == "clarabel":
             return self.solve_clarabel(beta, tangent)
         try:
