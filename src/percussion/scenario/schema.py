@@ -30,7 +30,7 @@ from .model import (
     Segment,
     Thermal,
 )
-from .settings import KERNELS, STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
+from .settings import FACTORIZATIONS, KERNELS, STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 
 
 _Convert = Callable[[_Context, str, Any], Any]
@@ -133,6 +133,16 @@ def _kernels(ctx: _Context, path: str, value: Any) -> str:
     if name not in KERNELS:
         raise ctx.error(
             path, f"{path} = {show(name)} is not a known kernel set: they are {', '.join(map(repr, KERNELS))}"
+        )
+    return name
+
+
+def _factorization(ctx: _Context, path: str, value: Any) -> str:
+    name = _string(ctx, path, value)
+    if name not in FACTORIZATIONS:
+        raise ctx.error(
+            path,
+            f"{path} = {show(name)} is not a known factorization: they are {', '.join(map(repr, FACTORIZATIONS))}",
         )
     return name
 
@@ -297,6 +307,7 @@ _SECTIONS: dict[str, _Section] = {
                         "sigma_min": _Key(_float, rule=_CLOSED_UNIT),
                         "boundary_margin": _Key(_float, rule=_POSITIVE),
                         "kernels": _Key(_kernels),
+                        "factorization": _Key(_factorization),
                     },
                 ),
             ),

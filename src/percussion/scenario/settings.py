@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 __all__ = [
     "KERNELS",
+    "FACTORIZATIONS",
     "STARTS",
     "VELOCITY_SOLVERS",
     "InteriorPointSettings",
@@ -47,6 +48,11 @@ VELOCITY_SOLVERS = ("interior-point", "clarabel")
 #: The implementations of the interior point's point-wise work: ``numba`` (fused compiled
 #: loops, :mod:`percussion.solver.kernels`) or ``numpy`` (vectorized, the reference).
 KERNELS = ("numba", "numpy")
+
+#: The factorizations of the interior point's reduced Newton matrix: ``qdldl`` (simplicial
+#: LDLᵀ, a core dependency) or ``pardiso`` (MKL PARDISO's supernodal Cholesky, the extra
+#: ``percussion[pardiso]``), :mod:`percussion.solver.factorization`.
+FACTORIZATIONS = ("qdldl", "pardiso")
 
 
 @dataclass(frozen=True)
@@ -87,7 +93,12 @@ class InteriorPointSettings:
     ``kernels``: the implementation of the point-wise and cell-wise work of each iteration
     (:data:`KERNELS`): ``"numba"``, fused compiled loops (compiled on first use and
     cached; numpy with a warning where numba cannot be imported), or ``"numpy"``, the
-    vectorized reference — the same method, results equal to rounding."""
+    vectorized reference — the same method, results equal to rounding;
+    ``factorization``: the sparse factorization of each Newton system
+    (:data:`FACTORIZATIONS`): ``"qdldl"``, simplicial LDLᵀ, or ``"pardiso"``, MKL
+    PARDISO's supernodal Cholesky from the optional extra ``percussion[pardiso]``, about
+    2× faster per factorization at 32,000 elements and 3× at 128,000 (matrices it rejects
+    as not positive definite go to qdldl) — the same method, results equal to rounding."""
 
     tolerance: float = 1e-9
     rough_tolerance: float = 1e-6
@@ -107,6 +118,7 @@ class InteriorPointSettings:
     sigma_min: float = 0.1
     boundary_margin: float = 1e-8
     kernels: str = "numba"
+    factorization: str = "qdldl"
 
 
 #: Clarabel settings tried, in turn, when the default ones stall.

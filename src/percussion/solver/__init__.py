@@ -50,6 +50,7 @@ from ..discrete import DiscreteProblem
 from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
+from .factorization import FactorizationUnavailable, check_factorization
 from .kernel_sets import preload_kernels
 from ..transfer import interpolate
 from .moves import MoveKind, MoveRecord, polish
@@ -118,6 +119,11 @@ def solve_problem(
     new run (``"restart"``) along the part of the new ``q_path`` below the ``q`` reached
     (at least its last ``q``).
     """
+    if settings.velocity_solver != "clarabel":
+        try:  # an optional factorization that is not installed: say so before any start runs
+            check_factorization(settings.interior_point.factorization)
+        except FactorizationUnavailable as exc:
+            raise SolverFailure(str(exc)) from None
     fingerprint = mesh_fingerprint(problem.mesh)
     q_path = tuple(settings.q_path)
     names = list(dict.fromkeys(settings.starts if starts is None else starts))

@@ -22,8 +22,8 @@ system is reduced, point by point, to one sparse symmetric positive definite sys
 With ``H = η⁻²(2 v vᵀ − J)`` (``v = J w̄``, the NT scaling point) ``S_g`` is the identity
 plus a rank-one term, ``S_g = η⁻² I + c_g w̄1 w̄1ᵀ``, so each cell's 8×8 block is
 ``Σ_g η_g⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ`` with ``E_gᵀE_g`` computed once. The blocks
-are summed into a fixed pattern and factored by an LDLᵀ (``qdldl``) whose symbolic
-analysis is done once per problem. Cone variables, slacks and multipliers are recovered
+are summed into a fixed pattern and factored (:mod:`.factorization`: qdldl's LDLᵀ, or
+MKL PARDISO's Cholesky) with the symbolic analysis done once per problem. Cone variables, slacks and multipliers are recovered
 point by point; arrays of cone quantities are stored component-major, ``(4, ng)``.
 
 The duals ``z_g`` (cones) and ``y`` (inequalities) have the sign and scaling of a conic
@@ -36,11 +36,11 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-import qdldl
 import scipy.sparse as sp
 
 from ..scenario.settings import InteriorPointSettings
 from .cones import dot
+from .factorization import factorization
 from .kernel_sets import kernel_set
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
@@ -124,9 +124,10 @@ class _ReducedSystem:
     (row-major) of cell ``c``'s local dofs, ``pos_node[j, a, b]`` that of entry ``(a, b)``
     of contact node ``j``'s block (``−1`` for the lower triangle); ``−1`` also for the
     clamped rows and columns. ``held_data`` holds ``P`` with those rows and columns
-    replaced by the identity, so that adding the blocks at ``pos_*`` gives the matrix."""
+    replaced by the identity, so that adding the blocks at ``pos_*`` gives the matrix.
+    ``method`` names the factorization (:func:`.factorization.factorization`)."""
 
-    def __init__(self, qp: ConeQP) -> None:
+    def __init__(self, qp: ConeQP, method: str = "qdldl") -> None:
         n = qp.P.shape[0]
         self.n = n
         dofs = qp.cell_dofs
@@ -170,7 +171,7 @@ class _ReducedSystem:
         kept_nd = upper_nd & ~(clamped[rows_nd] | clamped[cols_nd])
         self.pos_node = np.full(rows_nd.shape, -1, dtype=np.int64)
         self.pos_node[kept_nd] = position(rows_nd[kept_nd], cols_nd[kept_nd])
-        self.factor: qdldl.Solver | None = None
+        self.factor = factorization(method, self.indices, self.indptr, n)
 
     def values(self, K_cell: np.ndarray, K_node: np.ndarray) -> np.ndarray:
         """The values array of ``P + Σ blocks`` (clamped rows and columns: identity) from
@@ -184,11 +185,7 @@ class _ReducedSystem:
         return data
 
     def factorize(self, data: np.ndarray) -> None:
-        A = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
-        if self.factor is None:
-            self.factor = qdldl.Solver(A, upper=True)
-        else:
-            self.factor.update(A, upper=True)
+        self.factor.factorize(data)
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self.factor.solve(rhs)
@@ -218,7 +215,7 @@ class ConeQPSolver:
         self.G, self.GT = qp.G.tocsr(), qp.G.T.tocsr()
         self.E_local = qp.E_local.reshape(self.n_cell, 4, 3, 8)
         self.free = ~qp.clamped
-        self.system = _ReducedSystem(qp)
+        self.system = _ReducedSystem(qp, self.settings.factorization)
         self.kernels = kernel_set(self.settings.kernels, self)
 
     def strain(self, x: np.ndarray) -> np.ndarray:

@@ -1,0 +1,135 @@
+"""The factorizations of the interior point's reduced Newton matrix (qdldl, MKL PARDISO)
+against dense linear algebra, and the setting that chooses them.
+
+Every factorization is checked on the reduced system's own fixed pattern (the velocity
+matrix of a small clamped bar) with two sets of values, so that reusing the analysis is
+checked too; PARDISO's hand-over of a matrix that is not positive definite to qdldl, and
+the message where pypardiso is not installed. The PARDISO tests run where the extra
+``percussion[pardiso]`` is installed (the test extra installs it on x86-64).
+
+Mutations checked (each made in ``solver/factorization.py`` or where said, each failing
+a test here): the CSC → CSR permutation dropped (``self._perm = np.arange(...)``) →
+``test_each_factorization_solves_the_reduced_system``; the qdldl fallback of a rejected
+matrix removed (``self._use_fallback = False``) →
+``test_pardiso_hands_a_matrix_that_is_not_positive_definite_to_qdldl``; the fallback
+left on after the next matrix (``self._use_fallback = self._use_fallback or ...``) →
+the same test; ``check_factorization`` not called in ``solve_problem`` →
+``test_a_missing_pypardiso_is_named_before_any_start_runs``; ``_ReducedSystem`` always
+given ``"qdldl"`` → ``test_a_velocity_step_reaches_the_same_point_with_either_factorization``.
+"""
+
+import sys
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from conftest import SMALL_BAR, make
+from percussion import solve
+from percussion.discrete import discretize
+from percussion.functional import strain_rate_norm
+from percussion.scenario.model import ScenarioError
+from percussion.scenario.settings import InteriorPointSettings
+from percussion.solver import SolverFailure
+from percussion.solver import factorization as fz
+from percussion.solver.interior_point import ConeQPSolver, _ReducedSystem
+from percussion.solver.velocity import VelocityStep
+
+needs_pardiso = pytest.mark.skipif(not fz.pardiso_available(), reason="pypardiso (MKL) is not installed")
+METHODS = ["qdldl", pytest.param("pardiso", marks=needs_pardiso)]
+
+CLAMPED_BAR = make(SMALL_BAR, mesh={"nx": 12, "ny": 3}, clamped=[{"segment": [[0.0, 0.0], [0.0, 200.0]]}])
+
+
+def reduced_system(method: str = "qdldl") -> _ReducedSystem:
+    p = discretize(CLAMPED_BAR)
+    return _ReducedSystem(VelocityStep(p, 1.01).qp, method)
+
+
+def spd_values(system: _ReducedSystem, seed: int) -> np.ndarray:
+    """Values of an SPD matrix on the system's pattern: ``P`` plus random cell blocks
+    ``BᵀB`` (positive semi-definite, so the sum is SPD)."""
+    rng = np.random.default_rng(seed)
+    m = system.pos_el.size  # entries of the upper triangles of all cell blocks
+    n_cell = system.upper_el.shape[0]
+    B = rng.normal(size=(n_cell, 8, 8))
+    K = np.einsum("cki,ckj->cij", B, B)
+    assert K[system.upper_el].size == m
+    return system.values(K, np.zeros((0, 2, 2)))
+
+
+def dense(system: _ReducedSystem, data: np.ndarray) -> np.ndarray:
+    A = sp.csc_matrix((data, system.indices, system.indptr), shape=(system.n, system.n)).toarray()
+    return A + np.triu(A, 1).T
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_each_factorization_solves_the_reduced_system(method):
+    system = reduced_system(method)
+    rng = np.random.default_rng(0)
+    for seed in (1, 2):  # the second factorization reuses the first one's analysis
+        data = spd_values(system, seed)
+        system.factorize(data)
+        rhs = rng.normal(size=system.n)
+        x = system.solve(rhs)
+        A = dense(system, data)
+        np.testing.assert_allclose(x, np.linalg.solve(A, rhs), rtol=1e-9, atol=1e-12)
+    assert system.factor.name == method
+
+
+@needs_pardiso
+def test_pardiso_hands_a_matrix_that_is_not_positive_definite_to_qdldl():
+    system = reduced_system("pardiso")
+    good = spd_values(system, 3)
+    bad = good.copy()
+    j = system.n // 2
+    k = system.indptr[j + 1] - 1  # the diagonal entry (j, j): the last of column j in the upper CSC pattern
+    assert system.indices[k] == j
+    bad[k] = -10.0 * np.abs(good).max()  # symmetric, indefinite, still invertible
+    rhs = np.random.default_rng(4).normal(size=system.n)
+    system.factorize(bad)
+    assert system.factor.fallbacks == 1
+    np.testing.assert_allclose(system.solve(rhs), np.linalg.solve(dense(system, bad), rhs), rtol=1e-8, atol=1e-12)
+    system.factorize(good)  # the next matrix is PARDISO's again
+    assert system.factor.fallbacks == 1 and not system.factor._use_fallback
+    np.testing.assert_allclose(system.solve(rhs), np.linalg.solve(dense(system, good), rhs), rtol=1e-9, atol=1e-12)
+
+
+@needs_pardiso
+def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
+    """One velocity step (damage and tangent drawn as in ``test_velocity_step_matches_clarabel``)
+    solved to 1e-9 with each factorization: the same objective to 1e-9, the same point."""
+    p = discretize(make(SMALL_BAR))
+    step = VelocityStep(p, 1.01)
+    rng = np.random.default_rng(3)
+    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
+    tangent = np.maximum(strain_rate_norm(p, p.U_before), 1e-10 * p.velocity_scale() / p.mesh.h)
+    a, b = step.point_costs(beta, tangent)
+    out = {}
+    for name in ("qdldl", "pardiso"):
+        solver = ConeQPSolver(step.qp, InteriorPointSettings(factorization=name))
+        assert solver.system.factor.name == name
+        out[name] = solver.solve(a, b, p.U_before / step.V)
+    ref, got = out["qdldl"], out["pardiso"]
+    assert got.status is ref.status
+    assert got.objective == pytest.approx(ref.objective, rel=1e-9)
+    np.testing.assert_allclose(got.x, ref.x, atol=1e-5)
+
+
+def test_the_factorization_setting_is_read_and_checked():
+    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
+    assert s.solver.interior_point.factorization == "pardiso"
+    assert InteriorPointSettings().factorization == "qdldl"
+    with pytest.raises(ScenarioError, match=r'solver\.interior_point\.factorization = "mumps" is not a known factorization.*pardiso'):
+        make(SMALL_BAR, solver={"interior_point": {"factorization": "mumps"}})
+    with pytest.raises(ValueError, match="unknown factorization 'mumps'"):
+        fz.factorization("mumps", np.zeros(0, int), np.zeros(1, int), 0)
+
+
+def test_a_missing_pypardiso_is_named_before_any_start_runs(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pypardiso", None)  # import pypardiso -> ImportError
+    monkeypatch.setattr(fz, "_MKL", None)
+    assert not fz.pardiso_available()
+    scenario = make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
+    with pytest.raises(SolverFailure, match=r"needs the package pypardiso.*pip install \"percussion\[pardiso\]\""):
+        solve(scenario)
