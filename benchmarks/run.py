@@ -1,6 +1,7 @@
 """Performance benchmark (issue 3): the solver against its linear algebra and its peers.
 
-    python benchmarks/run.py [--quick] [--sizes 20,10,5] [--json benchmarks/results.json]
+    python benchmarks/run.py [--quick] [--sizes 20,10,5] [--set KEY=VALUE ...] [--previous KEY=VALUE ...]
+                             [--json benchmarks/results.json]
 
 Prints, and writes as JSON:
 
@@ -25,6 +26,9 @@ Prints, and writes as JSON:
    convex–concave procedure of SPEC §3 done by Clarabel (``solver.velocity_solver =
    "clarabel"``, same starts and outer iterations): time and ``J`` against ours.
 
+``--set`` changes the path measured (every case but the previous path's), e.g. the
+factorization: ``--set 'solver.interior_point.factorization="pardiso"' --previous
+'solver.interior_point.factorization="qdldl"'`` compares MKL PARDISO with qdldl in one run.
 ``--quick`` runs h̄ = 20 only. Needs ``pip install cvxpy`` for part 2 (skipped otherwise).
 """
 
@@ -206,12 +210,17 @@ def main() -> None:
     ap.add_argument("--previous", action="append", metavar="KEY=VALUE",
                     help="the scenario overrides of the previous path, compared at 12.5 m/s "
                          "(repeatable; default solver.interior_point.refinement=1); 'none' skips it")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scenario overrides of the path measured (repeatable), e.g. the factorization")
     ap.add_argument("--with-scipy", action="store_true",
                     help="add SciPy trust-constr on a 40 x 2 mesh (it did not finish in 15 minutes here)")
     args = ap.parse_args()
     sizes = [20.0] if args.quick else [float(s) for s in args.sizes.split(",")]
     print(f"machine: {platform.machine()}, {mp.cpu_count()} CPUs, python {platform.python_version()}")
-    out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "full": [], "peer": [], "convex": []}
+    out: dict = {"machine": {"arch": platform.machine(), "cpus": mp.cpu_count()}, "overrides": args.set,
+                 "full": [], "peer": [], "convex": []}
+    if args.set:
+        print(f"the path measured: {', '.join(args.set)}")
     if not args.skip_full:
         print(f"\n{'h':>4s} {'V mm/s':>7s} {'elements':>8s} {'unknowns':>8s} {'gauss':>6s} {'wall s':>8s} {'CPU s':>8s} {'MiB':>6s} "
               f"{'outer':>5s} {'conic':>6s} {'factor s':>9s} {'solve s':>9s} {'x(f+s)':>7s} {'J':>13s} {'KKT':>8s}")
@@ -219,7 +228,7 @@ def main() -> None:
         for overrides in (BAR_12_5, BAR_1_56):
             rows = []
             for h in sizes:
-                rows.append(_run(ctx, h, overrides, ()))
+                rows.append(_run(ctx, h, overrides, tuple(args.set)))
             for a, b in zip(rows, rows[1:]):
                 exponent = math.log(b["wall_time_s"] / a["wall_time_s"]) / math.log(b["elements"] / a["elements"])
                 print(f"      growth {a['elements']} -> {b['elements']} elements: time ~ N^{exponent:.2f}")
@@ -243,7 +252,7 @@ def main() -> None:
         if not args.skip_peer:
             print("\nthe convex-concave procedure with Clarabel (SPEC §3: every velocity step one Clarabel solve):")
             for h in sizes[:2]:
-                peer = _run(ctx, h, BAR_12_5, ('solver.velocity_solver="clarabel"',))
+                peer = _run(ctx, h, BAR_12_5, (*args.set, 'solver.velocity_solver="clarabel"'))
                 ours = next(r for r in out["full"] if r["h"] == h and r["velocity"] == 12500.0)
                 peer["speedup"] = peer["wall_time_s"] / ours["wall_time_s"]
                 peer["J_relative_to_ours"] = (peer["objective"] - ours["objective"]) / abs(ours["objective"])
