@@ -4,7 +4,8 @@ against dense linear algebra, and the setting that chooses them.
 Every factorization is checked on the reduced system's own fixed pattern (the velocity
 matrix of a small clamped bar) with two sets of values, so that reusing the analysis is
 checked too; PARDISO's hand-over of a matrix that is not positive definite to qdldl, and
-the message where pypardiso is not installed. The PARDISO tests run where the extra
+the messages where pypardiso is not installed (reading the scenario, the command line,
+settings made in code). The PARDISO tests run where the extra
 ``percussion[pardiso]`` is installed (the test extra installs it on x86-64).
 
 Mutations checked (each made in ``solver/factorization.py`` or where said, each failing
@@ -14,11 +15,13 @@ matrix removed (``self._use_fallback = False``) →
 ``test_pardiso_hands_a_matrix_that_is_not_positive_definite_to_qdldl``; the fallback
 left on after the next matrix (``self._use_fallback = self._use_fallback or ...``) →
 the same test; ``check_factorization`` not called in ``solve_problem`` →
-``test_a_missing_pypardiso_is_named_before_any_start_runs``; ``_ReducedSystem`` always
+``test_a_missing_pypardiso_is_named_before_any_start_runs``; the schema's check of
+pypardiso removed → ``test_a_scenario_asking_for_a_missing_pypardiso_is_refused_with_the_install_command``; ``_ReducedSystem`` always
 given ``"qdldl"`` → ``test_a_velocity_step_reaches_the_same_point_with_either_factorization``.
 """
 
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,6 +29,7 @@ import scipy.sparse as sp
 
 from conftest import SMALL_BAR, make
 from percussion import solve
+from percussion.cli import main
 from percussion.discrete import discretize
 from percussion.functional import strain_rate_norm
 from percussion.scenario.model import ScenarioError
@@ -126,10 +130,28 @@ def test_the_factorization_setting_is_read_and_checked():
         fz.factorization("mumps", np.zeros(0, int), np.zeros(1, int), 0)
 
 
-def test_a_missing_pypardiso_is_named_before_any_start_runs(monkeypatch):
+def hide_pypardiso(monkeypatch):
     monkeypatch.setitem(sys.modules, "pypardiso", None)  # import pypardiso -> ImportError
     monkeypatch.setattr(fz, "_MKL", None)
+
+
+def test_a_scenario_asking_for_a_missing_pypardiso_is_refused_with_the_install_command(monkeypatch, tmp_path, capsys):
+    hide_pypardiso(monkeypatch)
     assert not fz.pardiso_available()
-    scenario = make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
+    with pytest.raises(ScenarioError, match=r'factorization = "pardiso" needs the package pypardiso.*pip install "percussion\[pardiso\]"'):
+        make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
+    out = tmp_path / "out"
+    code = main(["run", "falling-bar", "--out", str(out), "--quiet",
+                 "--set", 'solver.interior_point.factorization="pardiso"'])
+    err = capsys.readouterr().err
+    assert code == 2 and "needs the package pypardiso" in err and "Traceback" not in err
+    assert not out.exists() or not any(out.iterdir())  # nothing written
+
+
+def test_a_missing_pypardiso_is_named_before_any_start_runs(monkeypatch):
+    """Settings made in code (not read from a scenario): the solve stops before its starts."""
+    scenario = make(SMALL_BAR)
+    hide_pypardiso(monkeypatch)
+    settings = replace(scenario.solver, interior_point=InteriorPointSettings(factorization="pardiso"))
     with pytest.raises(SolverFailure, match=r"needs the package pypardiso.*pip install \"percussion\[pardiso\]\""):
-        solve(scenario)
+        solve(replace(scenario, solver=settings))

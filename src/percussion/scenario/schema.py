@@ -9,6 +9,7 @@ each requires or refuses. :mod:`.checks` applies it.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import numbers
 from collections.abc import Callable, Sequence
@@ -137,12 +138,26 @@ def _kernels(ctx: _Context, path: str, value: Any) -> str:
     return name
 
 
+def _installed(module: str) -> bool:
+    """Whether ``module`` can be imported here (without importing it)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package missing, or a module set to None
+        return False
+
+
 def _factorization(ctx: _Context, path: str, value: Any) -> str:
     name = _string(ctx, path, value)
     if name not in FACTORIZATIONS:
         raise ctx.error(
             path,
             f"{path} = {show(name)} is not a known factorization: they are {', '.join(map(repr, FACTORIZATIONS))}",
+        )
+    if name == "pardiso" and not _installed("pypardiso"):
+        raise ctx.error(
+            path,
+            f'{path} = {show(name)} needs the package pypardiso (Intel MKL PARDISO), which is not installed: '
+            'pip install "percussion[pardiso]" (x86-64 only)',
         )
     return name
 
