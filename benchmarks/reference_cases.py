@@ -1,10 +1,12 @@
 """The falling-bar cases of SPEC §5, with the printed parameters: behaviour and J.
 
-    python benchmarks/reference_cases.py [--out results/reference] [--json FILE]
+    python benchmarks/reference_cases.py [--set KEY=VALUE ...] [--json FILE]
 
 For each case: pieces, the vertical velocity of the pieces, the lowest J found by this
 solver and the lowest J reached by the independent solvers of SPEC §5 (where listed).
-Prints a table; writes the table as JSON. Takes a few minutes on 2 cores.
+Prints a table; writes the table as JSON. Takes a few minutes on 2 cores. ``--set``
+applies scenario overrides to every case (e.g. another factorization:
+``--set 'solver.interior_point.factorization="pardiso"'``).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=str(Path(__file__).with_name("reference_cases.json")))
     ap.add_argument("--only", help="run only cases whose label contains this, e.g. 'heavy 12.5'")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="overrides of every case")
     args = ap.parse_args()
     rows = []
     print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
@@ -43,7 +46,7 @@ def main() -> None:
         label = f"{bar} {v:g}"
         if args.only and args.only not in label:
             continue
-        scenario = percussion.load("falling-bar", [f"material.rho={rho}", f"before.velocity=[0.0, {-1000.0 * v}]"])
+        scenario = percussion.load("falling-bar", [f"material.rho={rho}", f"before.velocity=[0.0, {-1000.0 * v}]", *args.set])
         t0 = time.perf_counter()
         result = percussion.solve(scenario)
         elapsed = time.perf_counter() - t0
