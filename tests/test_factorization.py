@@ -102,7 +102,8 @@ def test_pardiso_hands_a_matrix_that_is_not_positive_definite_to_qdldl():
 @needs_pardiso
 def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
     """One velocity step (damage and tangent drawn as in ``test_velocity_step_matches_clarabel``)
-    solved to 1e-9 with each factorization: the same objective to 1e-9, the same point."""
+    solved to 1e-9 with each factorization: the same objective to 1e-9, the same point; and
+    PARDISO's solve repeated gives the same bits (the solver must be deterministic)."""
     p = discretize(make(SMALL_BAR))
     step = VelocityStep(p, 1.01)
     rng = np.random.default_rng(3)
@@ -118,6 +119,10 @@ def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
     assert got.status is ref.status
     assert got.objective == pytest.approx(ref.objective, rel=1e-9)
     np.testing.assert_allclose(got.x, ref.x, atol=1e-5)
+    # deterministic (MKL sequential): the same step again, in a new solver, to the last bit
+    again = ConeQPSolver(step.qp, InteriorPointSettings(factorization="pardiso")).solve(a, b, p.U_before / step.V)
+    np.testing.assert_array_equal(again.x, got.x)
+    assert again.iterations == got.iterations
 
 
 def test_the_factorization_setting_is_read_and_checked():
