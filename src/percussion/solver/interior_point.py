@@ -23,8 +23,9 @@ With ``H = η⁻²(2 v vᵀ − J)`` (``v = J w̄``, the NT scaling point) ``S_g
 plus a rank-one term, ``S_g = η⁻² I + c_g w̄1 w̄1ᵀ``, so each cell's 8×8 block is
 ``Σ_g η_g⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ`` with ``E_gᵀE_g`` computed once. The blocks
 are summed into a fixed pattern and factored (:mod:`.factorization`: qdldl's LDLᵀ, or
-MKL PARDISO's Cholesky) with the symbolic analysis done once per problem. Cone variables, slacks and multipliers are recovered
-point by point; arrays of cone quantities are stored component-major, ``(4, ng)``.
+MKL PARDISO's Cholesky) with the symbolic analysis done once per problem. Cone
+variables, slacks and multipliers are recovered point by point; arrays of cone
+quantities are stored component-major, ``(4, ng)``.
 
 The duals ``z_g`` (cones) and ``y`` (inequalities) have the sign and scaling of a conic
 solver's, so the caller turns them into stresses, pressures and reactions unchanged.
