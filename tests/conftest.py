@@ -6,6 +6,7 @@ import copy
 import numpy as np
 import pytest
 
+from percussion.functional import strain_rate_norm
 from percussion.post.energy import energy_balance
 from percussion.scenario import from_dict
 
@@ -75,6 +76,16 @@ def make(base: dict, **changes):
         else:
             data[section] = values
     return from_dict(data)
+
+
+def drawn_damage_and_tangent(p, floor: float):
+    """A damage field and a tangent for one velocity step of problem ``p``, the same in
+    every test that compares two solvers of that step: 20 % of the nodes damaged by up
+    to 0.6 (seed 3), the tangent ``max(||e(U-)||, floor V/h̄)``."""
+    rng = np.random.default_rng(3)
+    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
+    tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * p.velocity_scale() / p.mesh.h)
+    return beta, tangent
 
 
 def check_invariants(result, tol=1e-6):

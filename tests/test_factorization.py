@@ -27,11 +27,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from conftest import SMALL_BAR, make
+from conftest import SMALL_BAR, drawn_damage_and_tangent, make
 from percussion import solve
 from percussion.cli import main
 from percussion.discrete import discretize
-from percussion.functional import strain_rate_norm
 from percussion.scenario.model import ScenarioError
 from percussion.scenario.settings import InteriorPointSettings
 from percussion.solver import SolverFailure
@@ -100,15 +99,19 @@ def test_pardiso_hands_a_matrix_that_is_not_positive_definite_to_qdldl():
 
 
 @needs_pardiso
+def test_the_pardiso_setting_is_read_where_pypardiso_is_installed():
+    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
+    assert s.solver.interior_point.factorization == "pardiso"
+
+
+@needs_pardiso
 def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
     """One velocity step (damage and tangent drawn as in ``test_velocity_step_matches_clarabel``)
     solved to 1e-9 with each factorization: the same objective to 1e-9, the same point; and
     PARDISO's solve repeated gives the same bits (the solver must be deterministic)."""
     p = discretize(make(SMALL_BAR))
     step = VelocityStep(p, 1.01)
-    rng = np.random.default_rng(3)
-    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
-    tangent = np.maximum(strain_rate_norm(p, p.U_before), 1e-10 * p.velocity_scale() / p.mesh.h)
+    beta, tangent = drawn_damage_and_tangent(p, 1e-10)
     a, b = step.point_costs(beta, tangent)
     out = {}
     for name in ("qdldl", "pardiso"):
@@ -126,9 +129,8 @@ def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
 
 
 def test_the_factorization_setting_is_read_and_checked():
-    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "pardiso"}})
-    assert s.solver.interior_point.factorization == "pardiso"
-    assert InteriorPointSettings().factorization == "qdldl"
+    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "qdldl"}})
+    assert s.solver.interior_point.factorization == "qdldl" == InteriorPointSettings().factorization
     with pytest.raises(ScenarioError, match=r'solver\.interior_point\.factorization = "mumps" is not a known factorization.*pardiso'):
         make(SMALL_BAR, solver={"interior_point": {"factorization": "mumps"}})
     with pytest.raises(ValueError, match="unknown factorization 'mumps'"):

@@ -7,10 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import BLOCK, SMALL_BAR, make
+from conftest import BLOCK, SMALL_BAR, drawn_damage_and_tangent, make
 from percussion import solve
 from percussion.discrete import discretize
-from percussion.functional import strain_rate_norm
 from percussion.solver import velocity as velocity_module
 from percussion.solver.cones import NTScaling, jdet, jordan, jordan_solve, max_step_soc
 from percussion.solver.interior_point import ConeQPSolver, IPMFailure, IPMStatus
@@ -109,9 +108,7 @@ def test_velocity_step_matches_clarabel(scenario, q, floor):
     p = discretize(scenario)
     step = VelocityStep(p, q)
     es = p.velocity_scale() / p.mesh.h
-    rng = np.random.default_rng(3)
-    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
-    tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * es)
+    beta, tangent = drawn_damage_and_tangent(p, floor)
     ours = step.solve_structured(beta, tangent)
     ref = step.solve_clarabel(beta, tangent)
     assert ours.route is VelocityRoute.INTERIOR_POINT and ours.status in (IPMStatus.SOLVED, IPMStatus.ALMOST_SOLVED)

@@ -38,9 +38,8 @@ import warnings
 import numpy as np
 import pytest
 
-from conftest import SMALL_BAR, make
+from conftest import SMALL_BAR, drawn_damage_and_tangent, make
 from percussion.discrete import discretize
-from percussion.functional import strain_rate_norm
 from percussion.scenario import InteriorPointSettings, ScenarioError
 from percussion.solver import kernel_sets
 from percussion.solver.interior_point import ConeQPSolver
@@ -184,9 +183,7 @@ def test_a_velocity_step_reaches_the_same_objective_with_both_kernel_sets(scenar
     ``test_velocity_step_matches_clarabel``) solved to 1e-9 with each kernel set."""
     p = discretize(scenario)
     step = VelocityStep(p, q)
-    rng = np.random.default_rng(3)
-    beta = np.clip(p.beta_before - rng.uniform(0, 0.6, p.n_nodes) * (rng.uniform(size=p.n_nodes) < 0.2), 0, 1)
-    tangent = np.maximum(strain_rate_norm(p, p.U_before), floor * p.velocity_scale() / p.mesh.h)
+    beta, tangent = drawn_damage_and_tangent(p, floor)
     a, b = step.point_costs(beta, tangent)
     out = {}
     for name in ("numpy", "numba"):

@@ -157,21 +157,20 @@ class PardisoFactorization:
         self._use_fallback = False
         self.fallbacks = 0  # matrices PARDISO rejected, factored by qdldl instead
 
-    def _call(self, phase: int, b: np.ndarray | None = None) -> tuple[int, np.ndarray | None]:
+    def _call(self, phase: int, b: np.ndarray | None = None) -> tuple[int, np.ndarray]:
+        """One call of ``pardiso`` (one matrix, one right-hand side ``b``, which only
+        phase 33 reads): its error code and the solution."""
         i32 = ctypes.c_int32
-        nrhs = 1
-        x = np.zeros(self.n) if b is not None else None
-        bb = b if b is not None else np.zeros(1)
-        xx = x if x is not None else np.zeros(1)
+        b = np.zeros(self.n) if b is None else b
+        x = np.zeros(self.n)
         error = i32(0)
-        p_i32 = ctypes.POINTER(i32)
-        p_f64 = ctypes.POINTER(ctypes.c_double)
+        p_i32, p_f64 = ctypes.POINTER(i32), ctypes.POINTER(ctypes.c_double)
         self._lib.pardiso(
             self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
             ctypes.byref(i32(1)), ctypes.byref(i32(1)), ctypes.byref(i32(_PARDISO_SPD)), ctypes.byref(i32(phase)),
             ctypes.byref(i32(self.n)), self._a.ctypes.data_as(p_f64), self._ia.ctypes.data_as(p_i32),
-            self._ja.ctypes.data_as(p_i32), None, ctypes.byref(i32(nrhs)), self._iparm.ctypes.data_as(p_i32),
-            ctypes.byref(i32(0)), bb.ctypes.data_as(p_f64), xx.ctypes.data_as(p_f64), ctypes.byref(error),
+            self._ja.ctypes.data_as(p_i32), None, ctypes.byref(i32(1)), self._iparm.ctypes.data_as(p_i32),
+            ctypes.byref(i32(0)), b.ctypes.data_as(p_f64), x.ctypes.data_as(p_f64), ctypes.byref(error),
         )
         return error.value, x
 
