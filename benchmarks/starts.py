@@ -107,14 +107,46 @@ def _at_lowest(row: dict, tolerance: float = 1e-9) -> bool:
     return default - min(values) <= tolerance * abs(min(values))
 
 
+def _against(args) -> None:
+    """The default column alone, against the default and the lowest J of an earlier run."""
+    earlier = {r["case"]: r for r in json.loads(Path(args.against).read_text())["rows"]}
+    print(f"machine: {platform.machine()}, python {platform.python_version()}; the default now against {args.against}")
+    print(f"{'case':28s} {'J now':>15s} {'vs default then':>15s} {'vs lowest then':>15s} {'pieces':>6s} {'then':>4s} "
+          f"{'wall s':>7s} {'then':>6s}")
+    rows, worst = [], -float("inf")
+    for label, name, overrides in (calibrated_cases() if args.calibrated else cases(args.quick)):
+        now = _solve(name, overrides + DEFAULTS["default"])
+        then = earlier[label]["starts"]
+        lowest = min(v["objective"] for v in then.values() if "objective" in v)
+        d = then["default"]
+        if "objective" not in now:
+            print(f"{label:28s} failed: {now['failed']}")
+            continue
+        rel, rel_low = (now["objective"] - d["objective"]) / abs(d["objective"]), (now["objective"] - lowest) / abs(lowest)
+        worst = max(worst, rel)
+        print(f"{label:28s} {now['objective']:15.9e} {rel:+15.2e} {rel_low:+15.2e} {now['n_fragments']:6d} "
+              f"{d['n_fragments']:4d} {now['wall_time_s']:7.1f} {d['wall_time_s']:6.1f}", flush=True)
+        rows.append({"case": label, "now": now, "default_then": d, "relative_to_default_then": rel,
+                     "relative_to_lowest_then": rel_low})
+    print(f"largest rise of J against the default then: {worst:+.2e}")
+    if args.json != str(Path(__file__).with_name("starts.json")):
+        Path(args.json).write_text(json.dumps({"against": args.against, "rows": rows}, indent=2) + "\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", default=str(Path(__file__).with_name("starts.json")))
     ap.add_argument("--table", action="store_true", help="print the table of the --json file again, solving nothing")
+    ap.add_argument("--against", metavar="FILE",
+                    help="run only the default column and compare its J with the default of FILE (an earlier "
+                         "--json), case by case; writes nothing unless --json is given")
     ap.add_argument("--calibrated", action="store_true",
                     help="the calibrated bars near the fracture onset instead (default JSON: starts_calibrated.json)")
     args = ap.parse_args()
+    if args.against:
+        _against(args)
+        return
     if args.calibrated and args.json == str(Path(__file__).with_name("starts.json")):
         args.json = str(Path(__file__).with_name("starts_calibrated.json"))
     print(f"machine: {platform.machine()}, python {platform.python_version()}; J relative to the lowest of the row")

@@ -129,8 +129,11 @@ def test_a_velocity_step_reaches_the_same_point_with_either_factorization():
 
 
 def test_the_factorization_setting_is_read_and_checked():
-    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "qdldl"}})
-    assert s.solver.interior_point.factorization == "qdldl" == InteriorPointSettings().factorization
+    s = make(SMALL_BAR, solver={"interior_point": {"factorization": "qdldl", "pardiso_min_unknowns": 500}})
+    assert s.solver.interior_point.factorization == "qdldl" and s.solver.interior_point.pardiso_min_unknowns == 500
+    assert InteriorPointSettings().factorization == "auto"
+    with pytest.raises(ScenarioError, match=r"pardiso_min_unknowns"):
+        make(SMALL_BAR, solver={"interior_point": {"pardiso_min_unknowns": 0}})
     with pytest.raises(ScenarioError, match=r'solver\.interior_point\.factorization = "mumps" is not a known factorization.*pardiso'):
         make(SMALL_BAR, solver={"interior_point": {"factorization": "mumps"}})
     with pytest.raises(ValueError, match="unknown factorization 'mumps'"):
@@ -162,3 +165,28 @@ def test_a_missing_pypardiso_is_named_before_any_start_runs(monkeypatch):
     settings = replace(scenario.solver, interior_point=InteriorPointSettings(factorization="pardiso"))
     with pytest.raises(SolverFailure, match=r"needs the package pypardiso.*pip install \"percussion\[pardiso\]\""):
         solve(replace(scenario, solver=settings))
+
+
+@needs_pardiso
+def test_auto_is_pardiso_from_its_threshold_where_mkl_is_installed():
+    assert fz.resolve("auto", 9_999, 10_000) == "qdldl"
+    assert fz.resolve("auto", 10_000, 10_000) == "pardiso"
+    assert fz.resolve("qdldl", 10**6, 10) == "qdldl" and fz.resolve("pardiso", 1, 10) == "pardiso"
+    scenario = make(SMALL_BAR)
+    p = discretize(scenario)
+    step = VelocityStep(p, 1.01, scenario.solver)
+    n = step.qp.P.shape[0]
+    below = ConeQPSolver(step.qp, InteriorPointSettings(pardiso_min_unknowns=n + 1))
+    at = ConeQPSolver(step.qp, InteriorPointSettings(pardiso_min_unknowns=n))
+    assert below.factorization == "qdldl" and isinstance(below.system.factor, fz.QdldlFactorization)
+    assert at.factorization == "pardiso" and isinstance(at.system.factor, fz.PardisoFactorization)
+    # the default threshold keeps the small meshes on qdldl (no MKL loaded)
+    assert ConeQPSolver(step.qp).factorization == "qdldl"
+
+
+def test_auto_is_qdldl_where_pypardiso_is_missing(monkeypatch):
+    hide_pypardiso(monkeypatch)
+    assert fz.resolve("auto", 10**6, 10) == "qdldl"
+    scenario = make(SMALL_BAR, solver={"interior_point": {"pardiso_min_unknowns": 1}, "starts": ["direct"], "moves": 0})
+    result = solve(scenario)  # runs, on qdldl
+    assert result.converged

@@ -12,6 +12,7 @@ from percussion import solve
 from percussion.discrete import discretize
 from percussion.solver import velocity as velocity_module
 from percussion.solver.cones import NTScaling, jdet, jordan, jordan_solve, max_step_soc
+from percussion.scenario.settings import InteriorPointSettings
 from percussion.solver.interior_point import ConeQPSolver, IPMFailure, IPMStatus
 from percussion.solver.report import describe_degraded, start_report
 from percussion.solver.velocity import VelocityRoute, VelocityStep
@@ -201,3 +202,59 @@ def test_a_stalled_step_that_raises_j_is_redone_by_clarabel():
     assert report.degraded and report.routes[VelocityRoute.CLARABEL_REDO] == len(redone)
     # the iteration count includes the discarded interior-point attempts
     assert r.conic_iterations == report.ip_iterations + report.clarabel_iterations
+
+
+@pytest.fixture(scope="module")
+def solved_step():
+    """One velocity step of the small bar solved cold to 1e-9: the solver, its costs and
+    the solution (the warm point of the tests below)."""
+    sc = make(SMALL_BAR)
+    p = discretize(sc)
+    step = VelocityStep(p, 1.01, sc.solver)
+    beta, tangent = drawn_damage_and_tangent(p, 1e-4)
+    a, b = step.point_costs(beta, tangent)
+    solver = ConeQPSolver(step.qp, InteriorPointSettings())
+    return solver, a, b, solver.solve(a, b, p.U_before / step.V)
+
+
+def test_a_warm_point_that_solves_the_new_problem_is_taken_as_it_is(solved_step):
+    solver, a, b, r = solved_step
+    again = solver.solve(a, b, r.x, tol=1e-6, warm=(r.z, r.y))
+    assert again.iterations == 0 and again.status is IPMStatus.SOLVED
+    assert again.warm_shift == InteriorPointSettings().warm_shift_min
+    assert max(again.primal_residual, again.dual_residual, again.gap) <= 1e-6
+    assert again.objective == pytest.approx(r.objective, rel=1e-6)
+    np.testing.assert_array_equal(again.x, r.x)
+    # to 1e-9 it must iterate, from its own solution only a few times
+    tight = solver.solve(a, b, r.x, tol=1e-9, warm=(r.z, r.y))
+    assert 1 <= tight.iterations <= 5 and tight.objective == pytest.approx(r.objective, rel=1e-9)
+
+
+@pytest.mark.parametrize("kappa", [1e-3, 1e-2])
+def test_the_warm_shift_follows_the_change_of_the_costs(solved_step, kappa):
+    # every cost scaled by 1 + κ: every point's t-stationarity moves by κ (relative), so
+    # the shift is warm_shift_gain · κ
+    solver, a, b, r = solved_step
+    st = InteriorPointSettings()
+    out = solver.solve(a * (1 + kappa), b * (1 + kappa), r.x, warm=(r.z, r.y))
+    assert out.status is IPMStatus.SOLVED
+    assert out.warm_shift == pytest.approx(st.warm_shift_gain * kappa, rel=0.15)
+
+
+def test_the_warm_shift_is_bounded_and_sized_by_the_typical_point(solved_step):
+    solver, a, b, r = solved_step
+    st = InteriorPointSettings()
+    # a change of every point by a factor 3 (the floor falling): the largest shift
+    assert solver.solve(3 * a, 3 * b, r.x, warm=(r.z, r.y)).warm_shift == st.warm_shift
+    # the same change at one point in twenty (a crack front): the typical point is
+    # unchanged, the shift fifty times below the largest (by the mean change it would be
+    # the largest: 0.05 · 2 · warm_shift_gain)
+    few = np.arange(a.size) % 20 == 0
+    a3, b3 = np.where(few, 3 * a, a), np.where(few, 3 * b, b)
+    out = solver.solve(a3, b3, r.x, warm=(r.z, r.y))
+    assert out.status is IPMStatus.SOLVED
+    assert st.warm_shift_min <= out.warm_shift <= st.warm_shift / 50
+    # warm_shift_min >= warm_shift: the fixed shift of every warm start
+    fixed = ConeQPSolver(solver.qp, InteriorPointSettings(warm_shift_min=1e-3, warm_shift=1e-3))
+    assert fixed.solve(a3, b3, r.x, warm=(r.z, r.y)).warm_shift == 1e-3
+    assert solver.solve(a, b, r.x).warm_shift is None  # a cold start

@@ -164,3 +164,32 @@ def test_the_result_line_says_which_pieces_are_debris(tmp_path, capsys):
     sets = sum((["--set", c] for c in CASE + ["solver.moves=3"]), [])
     assert main(["run", "falling-bar", *sets, "--out", str(tmp_path / "out"), "--quiet"]) == 0
     assert "7 piece(s) (2 of them mesh-scale debris)" in capsys.readouterr().out
+
+
+def test_local_solves_run_in_parallel_batches_make_the_moves_of_one_at_a_time():
+    """The polish runs the local solves of a round in batches (worker processes, one per
+    core); the first of a batch that lowers J is accepted and the rest are dropped, so the
+    moves made, their records and the end are those of one local solve at a time."""
+    from percussion.solver import _local_solves_in_processes
+    from percussion.solver.continuation import initial_state, run_continuation
+    from percussion.solver.moves import polish
+
+    sc = _load("solver.moves=3")
+    p = discretize(sc, mesh=build_mesh(sc))
+    start = run_continuation(p, sc.solver, replace_q(initial_state(p, sc.solver), sc.solver), name="direct")
+    one, rec_one = polish(p, sc.solver, start)
+    two, rec_two = polish(p, sc.solver, start, local_solves=_local_solves_in_processes(p, sc.solver, None), batch=2)
+
+    def made(records):
+        return [{k: v for k, v in r.to_dict().items() if k != "wall_time_s"} for r in records]
+
+    assert len(rec_one) == 3 and any(r.accepted for r in rec_one)  # a round with a move kept
+    assert made(rec_two) == made(rec_one)
+    assert np.array_equal(two.U, one.U) and np.array_equal(two.beta, one.beta)
+    assert two.objective == one.objective < start.objective and two.name == one.name == "direct+moves"
+
+
+def replace_q(state, settings):
+    from dataclasses import replace
+
+    return replace(state, q_path=(settings.q_path[-1],))

@@ -50,9 +50,10 @@ VELOCITY_SOLVERS = ("interior-point", "clarabel")
 KERNELS = ("numba", "numpy")
 
 #: The factorizations of the interior point's reduced Newton matrix: ``qdldl`` (simplicial
-#: LDLᵀ, a core dependency) or ``pardiso`` (MKL PARDISO's supernodal Cholesky, the extra
-#: ``percussion[pardiso]``), :mod:`percussion.solver.factorization`.
-FACTORIZATIONS = ("qdldl", "pardiso")
+#: LDLᵀ), ``pardiso`` (MKL PARDISO's supernodal Cholesky, a core dependency on x86-64) or
+#: ``auto`` (PARDISO from ``pardiso_min_unknowns`` unknowns where it is installed, qdldl
+#: otherwise), :mod:`percussion.solver.factorization`.
+FACTORIZATIONS = ("auto", "qdldl", "pardiso")
 
 
 @dataclass(frozen=True)
@@ -73,9 +74,15 @@ class InteriorPointSettings:
     ``backtrack_factor``, ``backtrack_tries``: shortening of a step that rounding put
     outside a cone; ``cold_shift``: distance from the cone boundaries of a cold start
     (``t = ||e|| + shift``, slacks ``max(Gx + h, 0) + shift``), whose duals ``z0`` are
-    at least ``cold_dual_floor`` times their mean; ``warm_shift``: the same
-    for a start from the previous step's duals, which are pushed inside their cones by
-    it (times their mean size); ``refinement``: rounds of iterative refinement of the
+    at least ``cold_dual_floor`` times their mean; ``warm_shift``, ``warm_shift_min``,
+    ``warm_shift_gain``: the same for a start from the previous step's duals, which are
+    pushed inside their cones by it (times their mean size), sized by the change:
+    ``δ = clip(warm_shift_gain · median_g ρ_g, warm_shift_min, warm_shift)`` with
+    ``ρ_g`` the relative change of point ``g``'s t-stationarity that the new costs make
+    at the warm point — ``warm_shift`` while the tangent floor falls (every rigid point's
+    cost changes), near ``warm_shift_min`` in the tail of the alternation (a few cells
+    change at a crack front); a warm point that already meets the tolerance is taken as
+    it is; ``warm_shift_min ≥ warm_shift`` gives the fixed shift ``warm_shift``; ``refinement``: rounds of iterative refinement of the
     corrector on the unreduced Newton system — none by default: on every case measured
     (``docs/performance.md``) a round changed no iteration count and ``J`` by at most
     1e-8 relative, at the cost of a back-substitution and the residual products, a fifth
@@ -96,9 +103,12 @@ class InteriorPointSettings:
     vectorized reference — the same method, results equal to rounding;
     ``factorization``: the sparse factorization of each Newton system
     (:data:`FACTORIZATIONS`): ``"qdldl"``, simplicial LDLᵀ, or ``"pardiso"``, MKL
-    PARDISO's supernodal Cholesky from the optional extra ``percussion[pardiso]``, about
+    PARDISO's supernodal Cholesky (``pypardiso``, a core dependency on x86-64), about
     2× faster per factorization at 32,000 elements and 3× at 128,000 (matrices it rejects
-    as not positive definite go to qdldl) — the same method, results equal to rounding."""
+    as not positive definite go to qdldl) — the same method, results equal to rounding;
+    ``"auto"`` (the default) is PARDISO for systems of at least ``pardiso_min_unknowns``
+    unknowns where it is installed, qdldl otherwise (below the threshold qdldl is as
+    fast, and a run there does not load MKL)."""
 
     tolerance: float = 1e-9
     rough_tolerance: float = 1e-6
@@ -111,6 +121,8 @@ class InteriorPointSettings:
     cold_shift: float = 1e-2
     cold_dual_floor: float = 1e-3
     warm_shift: float = 1e-3
+    warm_shift_min: float = 1e-6
+    warm_shift_gain: float = 1e-2
     refinement: int = 0
     retry_refinement: int = 1
     rigid: float = 1e-11
@@ -118,7 +130,8 @@ class InteriorPointSettings:
     sigma_min: float = 0.1
     boundary_margin: float = 1e-8
     kernels: str = "numba"
-    factorization: str = "qdldl"
+    factorization: str = "auto"
+    pardiso_min_unknowns: int = 10_000
 
 
 #: Clarabel settings tried, in turn, when the default ones stall.
@@ -180,7 +193,10 @@ class SolverSettings:
     at the end of a run are 1e-7–4e-6); ``kkt_rigid``: strain-rate norm (in ``V/h̄``)
     below which the KKT check treats a Gauss point as rigid; ``moves``: the budget of
     local solves of the non-local moves made from the best start's end
-    (:mod:`percussion.solver.moves`; 0: none); ``move_floors``: the tangent floors (in
+    (:mod:`percussion.solver.moves`; 0: none); ``move_workers``: how many of a round's
+    local solves run at a time, in worker processes (0: as many as the starts, up to one
+    per core; 1: one after the other in the solving process) — the moves made and the result do not depend on it;
+    ``move_floors``: the tangent floors (in
     ``V/h̄``) a move's local solve starts from, tried in turn; ``move_tolerance``: the
     relative decrease of ``J`` at which a move is accepted; ``move_residual``: the
     residual of a piece's rigid fit above which it counts as deforming (and a move sets it
@@ -207,6 +223,7 @@ class SolverSettings:
     jump: float = 1e-3
     kkt_rigid: float = 1e-6
     moves: int = 24
+    move_workers: int = 0
     move_floors: tuple[float, ...] = (1e-4, 1e-5)
     move_tolerance: float = 1e-5
     move_residual: float = 0.02

@@ -186,6 +186,9 @@ def solve_problem(
                 raise RuntimeError(f"start '{name}' crashed:\n{payload}")
 
     todo = [n for n in names if n in plan]
+    # the moves' local solves of a round run as many at a time as the starts did (a sweep
+    # sizes its workers by the starts), unless the settings say otherwise
+    batch = settings.move_workers or workers or min(len(names), os.cpu_count() or 1) or 1
     workers = workers or min(len(todo), os.cpu_count() or 1) or 1
     # a daemonic process (a multiprocessing pool's worker, say) may not start processes
     if workers == 1 or len(todo) <= 1 or multiprocessing.current_process().daemon:
@@ -198,8 +201,12 @@ def solve_problem(
         raise SolverFailure("; ".join(failures[n] for n in names if n in failures))
     best = min(outputs, key=lambda o: o.objective)
     if not any(o.moves for o in outputs):  # the moves, unless a restart found them made
-        polished, records = polish(problem, settings, best, progress=None if progress is None else (
-            lambda record: progress({"start": f"{best.name}+moves", **record})))
+        tagged = None if progress is None else (lambda record, name=f"{best.name}+moves": progress({"start": name, **record}))
+        if batch > 1 and not multiprocessing.current_process().daemon:
+            local = _local_solves_in_processes(problem, settings, tagged)
+        else:
+            local, batch = None, 1
+        polished, records = polish(problem, settings, best, progress=tagged, local_solves=local, batch=batch)
         with lock:
             if polished is not None:
                 finished[polished.name] = polished
@@ -210,6 +217,31 @@ def solve_problem(
                 outputs = [finished[n] for n in names if n in finished]
             save()
     return best, outputs, failures
+
+
+def _local_solves_in_processes(problem: DiscreteProblem, settings: SolverSettings, progress) -> Callable:
+    """The moves' local solves (:data:`.moves.LocalSolves`) run in parallel worker
+    processes, one per local solve of a batch, as the starts are; ``progress`` receives
+    their iteration records tagged with ``"move"``."""
+
+    def run(jobs, first):
+        keys = [f"{name} #{first + i}" for i, (name, _) in enumerate(jobs)]
+        plan = {key: state for key, (_, state) in zip(keys, jobs)}
+        ends: dict[str, object] = {}
+
+        def handle(kind, key, payload):
+            if kind == "progress":
+                if progress is not None:
+                    progress({"move": first + keys.index(key), **payload})
+            elif kind in ("done", "failed"):
+                ends[key] = payload
+            elif kind != "state":
+                raise RuntimeError(f"local solve '{key}' crashed:\n{payload}")
+
+        _run_in_processes(keys, problem, settings, plan, handle)
+        return [ends[key] for key in keys]
+
+    return run
 
 
 def _from_coarse(problem: DiscreteProblem, settings: SolverSettings, state: SolverState, coarse: DiscreteProblem) -> SolverState:

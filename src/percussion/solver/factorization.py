@@ -8,16 +8,18 @@ whose sparsity pattern is fixed for a velocity step: the ordering and the symbol
 analysis are done once, each iteration refactors numerically and back-substitutes twice
 (predictor and corrector). The matrix arrives as the values array of a fixed
 upper-triangular CSC pattern. Two implementations, chosen by
-``InteriorPointSettings.factorization`` (:data:`~percussion.scenario.settings.FACTORIZATIONS`):
+``InteriorPointSettings.factorization`` (:data:`~percussion.scenario.settings.FACTORIZATIONS`;
+the default, ``"auto"``, is PARDISO from ``pardiso_min_unknowns`` unknowns where MKL is
+installed — a core dependency on x86-64 — and qdldl otherwise, :func:`resolve`):
 
-* :class:`QdldlFactorization` (``"qdldl"``, the default): qdldl's simplicial LDLᵀ with an
+* :class:`QdldlFactorization` (``"qdldl"``): qdldl's simplicial LDLᵀ with an
   AMD ordering (Apache-2.0, a core dependency). No pivoting, so the numerically singular
   matrices of rigid zones at the end of a run (diagonal ratios 1e12–1e15) are factored
   with the tiny or negative pivots they have; the interior point's step control copes.
 * :class:`PardisoFactorization` (``"pardiso"``): Intel MKL PARDISO's supernodal Cholesky
   (matrix type 2, METIS nested-dissection ordering, no iterative refinement, sequential
-  MKL), through the optional extra ``pip install "percussion[pardiso]"`` (``pypardiso``,
-  BSD-3, which brings MKL under the Intel Simplified Software License; x86-64 only).
+  MKL), through ``pypardiso`` (BSD-3, which brings MKL under the Intel Simplified
+  Software License; x86-64 only, where it is a core dependency).
   About 2× qdldl's speed at 32,000 elements and 3× at 128,000
   (``docs/performance.md``). A matrix PARDISO rejects as not positive definite is
   factored by qdldl instead (:attr:`PardisoFactorization.fallbacks` counts them), so the
@@ -39,6 +41,7 @@ __all__ = [
     "check_factorization",
     "factorization",
     "pardiso_available",
+    "resolve",
 ]
 
 
@@ -213,12 +216,26 @@ class PardisoFactorization:
             pass
 
 
+def resolve(name: str, n: int, pardiso_min_unknowns: int) -> str:
+    """The factorization ``name`` stands for on a matrix of ``n`` unknowns: ``"auto"`` is
+    ``"pardiso"`` where MKL PARDISO can be loaded (a core dependency on x86-64) and
+    ``n ≥ pardiso_min_unknowns`` (below, qdldl is as fast and needs no MKL), ``"qdldl"``
+    otherwise; any other name stands for itself."""
+    if name != "auto":
+        return name
+    return "pardiso" if n >= pardiso_min_unknowns and pardiso_available() else "qdldl"
+
+
 def factorization(name: str, indices: np.ndarray, indptr: np.ndarray, n: int):
-    """The factorization ``name`` (``"qdldl"`` or ``"pardiso"``) of the pattern
-    ``(indices, indptr)``; :class:`FactorizationUnavailable` where ``"pardiso"`` cannot be
-    loaded."""
+    """The factorization ``name`` (``"qdldl"`` or ``"pardiso"``; ``"auto"`` with its
+    default threshold, :func:`resolve`) of the pattern ``(indices, indptr)``;
+    :class:`FactorizationUnavailable` where ``"pardiso"`` cannot be loaded."""
+    if name == "auto":
+        from ..scenario.settings import InteriorPointSettings
+
+        name = resolve(name, n, InteriorPointSettings().pardiso_min_unknowns)
     if name == "qdldl":
         return QdldlFactorization(indices, indptr, n)
     if name == "pardiso":
         return PardisoFactorization(indices, indptr, n)
-    raise ValueError(f"unknown factorization {name!r}; known: 'qdldl', 'pardiso'")
+    raise ValueError(f"unknown factorization {name!r}; known: 'auto', 'qdldl', 'pardiso'")

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 
 from ..scenario.settings import InteriorPointSettings
 from .cones import dot
-from .factorization import factorization
+from .factorization import factorization, resolve
 from .kernel_sets import kernel_set
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
@@ -105,6 +105,7 @@ class IPMResult:
     primal_residual: float
     dual_residual: float
     gap: float
+    warm_shift: float | None = None  # the shift of a warm start (None: a cold start)
 
 
 def _rel(r: np.ndarray, *terms) -> float:
@@ -112,6 +113,31 @@ def _rel(r: np.ndarray, *terms) -> float:
     scale = max(float(np.abs(t).max(initial=0.0)) if isinstance(t, np.ndarray) else abs(t) for t in terms)
     return float(np.abs(r).max(initial=0.0)) / scale
 
+
+
+@dataclass
+class _Evaluation:
+    """The KKT residuals at one iterate: momentum ``r_x``, t-stationarity ``r_t``
+    (with ``φ''`` as ``d2``), slack equation ``r_l``; the objective; the check point ``ž``;
+    the relative primal and dual residuals, the gap ``sᵀz + s_lᵀy`` and its relative
+    value (at ``ž``), ``res = max(primal, dual)`` and the merit ``max(res, gap_rel)``."""
+
+    r_x: np.ndarray
+    r_t: np.ndarray
+    d2: np.ndarray
+    r_l: np.ndarray
+    objective: float
+    z_chk: np.ndarray
+    primal: float
+    dual: float
+    gap: float
+    gap_rel: float
+    res: float
+    merit: float
+
+    @property
+    def parts(self) -> tuple[float, float, float]:
+        return (self.primal, self.dual, self.gap_rel)
 
 
 # ---------------------------------------------------------------- the reduced system
@@ -216,12 +242,99 @@ class ConeQPSolver:
         self.G, self.GT = qp.G.tocsr(), qp.G.T.tocsr()
         self.E_local = qp.E_local.reshape(self.n_cell, 4, 3, 8)
         self.free = ~qp.clamped
-        self.system = _ReducedSystem(qp, self.settings.factorization)
+        n = qp.P.shape[0]
+        self.factorization = resolve(self.settings.factorization, n, self.settings.pardiso_min_unknowns)
+        self.system = _ReducedSystem(qp, self.factorization)
         self.kernels = kernel_set(self.settings.kernels, self)
 
     def strain(self, x: np.ndarray) -> np.ndarray:
         """``E x + f`` as a ``(3, ng)`` array."""
         return (self.E @ x).reshape(3, self.ng) + self.f
+
+    def _cold_point(self, x, e, dphi):
+        """``(s, z, s_l, y)`` of a cold start at ``x``: ``t = ||e|| + cold_shift``, slacks
+        ``max(Gx + h, 0) + cold_shift``, ``z0 = φ'(t)`` (at least ``cold_dual_floor`` times
+        its mean), ``z1 = 0``, ``y`` centred on the mean ``t z0``."""
+        st, ng = self.settings, self.ng
+        s = np.empty((4, ng))
+        s[0] = np.sqrt(dot(e, e)) + st.cold_shift
+        s[1:] = e
+        z = np.zeros((4, ng))
+        z[0] = dphi(s[0])
+        z[0] = np.maximum(z[0], st.cold_dual_floor * max(float(np.mean(z[0])), 1e-300))
+        sl = np.maximum(self.G @ x + self.qp.h, 0.0) + st.cold_shift
+        y = float(np.mean(s[0] * z[0])) / sl
+        return s, z, sl, y
+
+    def _warm_point(self, x, e, warm, shift, dphi):
+        """``(s, z, s_l, y)`` of a start at ``x`` from the duals ``warm = (z, y)`` of a
+        neighbouring problem: ``t = ||e|| + shift``, slacks ``max(Gx + h, 0) + shift``, the
+        duals pushed inside their cones by ``shift`` times their mean size (``z0`` at least
+        ``φ'(t)`` and ``||z1||``)."""
+        z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
+        scale = float(np.mean(np.abs(z_w[0])))
+        s = np.empty((4, self.ng))
+        s[0] = np.sqrt(dot(e, e)) + shift
+        s[1:] = e
+        z = z_w.copy()
+        z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(dot(z_w[1:], z_w[1:]))) + shift * scale
+        sl = np.maximum(self.G @ x + self.qp.h, 0.0) + shift
+        y = np.maximum(y_w, 0.0) + shift * scale
+        return s, z, sl, y
+
+    def _warm_shift(self, x, e, warm, a, b, dphi, tol):
+        """The shift of a warm start sized by what the new costs ``(a, b)`` change at the
+        warm point, and the warm point itself where it already solves the new problem.
+
+        The warm point pushed only ``warm_shift_min`` inside the cones is measured first:
+        with a merit within ``tol`` it is the answer (returned as a solved
+        :class:`IPMResult` with no factorization). Otherwise each point's relative change
+        of its t-stationarity, ``ρ_g = |φ'_g(t_g) − z0_g| / z0_g`` (the warm dual ``z0``
+        is the old ``φ'(t)``), and the typical one, the median, size the shift
+        ``δ = clip(warm_shift_gain · median ρ, warm_shift_min, warm_shift)``. While the
+        tangent floor falls every rigid point's slope changes by ``10^(1−r) − 1`` and the
+        shift is ``warm_shift``; in the tail of the alternation, where a step cracks a few
+        cells at a front and most points keep their costs, it is near ``warm_shift_min``
+        (a warm point pushed far inside must re-converge; one left near the boundary of
+        the cones that did not move does not). Returns ``(δ, None)`` or
+        ``(δ, result)``."""
+        st = self.settings
+        probe = self._warm_point(x, e, warm, st.warm_shift_min, dphi)
+        ev = self._measure(x, *probe, a, b)
+        if ev.merit <= tol:
+            accepted = IPMResult(x, probe[0][0].copy(), np.ascontiguousarray(ev.z_chk.T), probe[3], 0, ev.objective,
+                                 IPMStatus.SOLVED, *ev.parts, warm_shift=st.warm_shift_min)
+            return st.warm_shift_min, accepted
+        z0 = np.abs(np.asarray(warm[0])[:, 0])
+        rho = np.abs(dphi(probe[0][0]) - z0) / np.maximum(z0, 1e-300)
+        return float(np.clip(st.warm_shift_gain * np.median(rho), st.warm_shift_min, st.warm_shift)), None
+
+    def _measure(self, x, s, z, sl, y, a, b) -> "_Evaluation":
+        """The residuals of the KKT system at ``(x, s, z, s_l, y)`` and the merit of the
+        point (see :class:`_Evaluation`)."""
+        qp, st, free = self.qp, self.settings, self.free
+        Px, Gx, Gy, ETz = qp.P @ x, self.G @ x, self.GT @ y, self.ET @ z[1:].ravel()
+        r_x = Px + qp.c - ETz - Gy
+        r_x[~free] = 0.0
+        # Convergence is tested on the dual point ž with ž0 = max(φ'(t), ||z1||): it
+        # meets the t-stationarity exactly wherever the cone allows. At a point going
+        # rigid (t -> 0) the exact condition is ||z1|| ≤ φ'(0+) = a (q > 1), but along
+        # the way φ'(t) − a = q b t^(q−1) ≈ 0.8 q b even at t = 1e-12 for q = 1.01:
+        # it cannot be met in floating point. Points with t ≤ settings.rigid count as
+        # rigid here (a threshold of the method, far below the KKT check's).
+        r_t, d2, z_chk0, phi_sum, r_t_chk, z_chk_max, sz, sz_chk = self.kernels.point_terms(s, z, a, b, qp.q, st.rigid)
+        r_l = sl - (Gx + qp.h)
+        objective = float(0.5 * x @ Px + qp.c @ x + phi_sum)
+        z_chk = z.copy()
+        z_chk[0] = z_chk0
+        # residuals relative to the terms they balance (as a conic solver measures them)
+        dual = max(_rel(r_x, 1.0, qp.c, Px, ETz, Gy), r_t_chk / max(1.0, z_chk_max))
+        primal = _rel(r_l, 1.0, qp.h, Gx, sl)
+        gap_chk = float(sz_chk + sl @ y)
+        gap = float(sz + sl @ y)
+        res = max(primal, dual)
+        gap_rel = gap_chk / max(1.0, abs(objective))
+        return _Evaluation(r_x, r_t, d2, r_l, objective, z_chk, primal, dual, gap, gap_rel, res, max(res, gap_rel))
 
     def solve(
         self,
@@ -239,8 +352,12 @@ class ConeQPSolver:
 
         ``warm = (z, y)``, the duals of a neighbouring problem (the previous outer
         iteration's), starts the duals there, pushed inside their cones, and the primal
-        cone and slack variables ``warm_shift`` from the boundary: the barrier then starts
-        near the end of the previous solve instead of at its beginning. ``refinement``
+        cone and slack variables a shift ``δ`` from the boundary: the barrier then starts
+        near the end of the previous solve instead of at its beginning. ``δ`` is sized by
+        how much the new costs change the warm point's t-stationarity, between
+        ``warm_shift_min`` and ``warm_shift`` (:meth:`_warm_shift`; ``warm_shift`` itself
+        where ``warm_shift_min ≥ warm_shift``); a warm point that already meets ``tol`` is
+        returned as it is, with no factorization. ``refinement``
         (default ``settings.refinement``): rounds of iterative refinement of each corrector."""
         qp, ng, st, kern = self.qp, self.ng, self.settings, self.kernels
         tol = st.tolerance if tol is None else tol
@@ -256,57 +373,33 @@ class ConeQPSolver:
 
         x = np.where(free, x0, 0.0)
         e = self.strain(x)
-        s = np.empty((4, ng))
-        s[0] = np.sqrt(dot(e, e)) + st.cold_shift
-        s[1:] = e
-        z = np.zeros((4, ng))
-        z[0] = dphi(s[0])
-        z[0] = np.maximum(z[0], st.cold_dual_floor * max(float(np.mean(z[0])), 1e-300))
-        sl = np.maximum(G @ x + qp.h, 0.0) + st.cold_shift
-        y = float(np.mean(s[0] * z[0])) / sl
-        if warm is not None:
-            z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
-            scale = float(np.mean(np.abs(z_w[0])))
-            s[0] = np.sqrt(dot(e, e)) + st.warm_shift
-            z = z_w.copy()
-            z[0] = np.maximum(np.maximum(z_w[0], dphi(s[0])), np.sqrt(dot(z_w[1:], z_w[1:]))) + st.warm_shift * scale
-            sl = np.maximum(G @ x + qp.h, 0.0) + st.warm_shift
-            y = np.maximum(y_w, 0.0) + st.warm_shift * scale
+        shift = None
+        if warm is None:
+            s, z, sl, y = self._cold_point(x, e, dphi)
+        elif st.warm_shift_min >= st.warm_shift:  # a fixed shift
+            shift = st.warm_shift
+            s, z, sl, y = self._warm_point(x, e, warm, shift, dphi)
+        else:  # the shift sized by the change (see _warm_shift)
+            shift, accepted = self._warm_shift(x, e, warm, a, b, dphi, tol)
+            if accepted is not None:
+                return accepted
+            s, z, sl, y = self._warm_point(x, e, warm, shift, dphi)
         nu = ng + qp.h.size
         status, history, best, factorizations = None, [], None, 0
 
         def stalled() -> IPMResult:
             """The best iterate, returned when the iteration stalled below almost_tolerance."""
             _, x_b, t_b, z_b, y_b, obj_b, parts = best
-            return IPMResult(x_b, t_b, np.ascontiguousarray(z_b.T), y_b, factorizations, obj_b, IPMStatus.ALMOST_SOLVED, *parts)
+            return IPMResult(x_b, t_b, np.ascontiguousarray(z_b.T), y_b, factorizations, obj_b, IPMStatus.ALMOST_SOLVED,
+                             *parts, warm_shift=shift)
 
         for it in range(1, st.max_iterations + 2):
-            Px, Gx, Gy, ETz = qp.P @ x, G @ x, GT @ y, ET @ z[1:].ravel()
-            r_x = Px + qp.c - ETz - Gy
-            r_x[~free] = 0.0
-            # Convergence is tested on the dual point ž with ž0 = max(φ'(t), ||z1||): it
-            # meets the t-stationarity exactly wherever the cone allows. At a point going
-            # rigid (t -> 0) the exact condition is ||z1|| ≤ φ'(0+) = a (q > 1), but along
-            # the way φ'(t) − a = q b t^(q−1) ≈ 0.8 q b even at t = 1e-12 for q = 1.01:
-            # it cannot be met in floating point. Points with t ≤ settings.rigid count as
-            # rigid here (a threshold of the method, far below the KKT check's).
-            r_t, d2, z_chk0, phi_sum, r_t_chk, z_chk_max, sz, sz_chk = kern.point_terms(s, z, a, b, q, st.rigid)
-            r_l = sl - (Gx + qp.h)
-            objective = float(0.5 * x @ Px + qp.c @ x + phi_sum)
-            z_chk = z.copy()
-            z_chk[0] = z_chk0
-            # residuals relative to the terms they balance (as a conic solver measures them)
-            dual = max(_rel(r_x, 1.0, qp.c, Px, ETz, Gy), r_t_chk / max(1.0, z_chk_max))
-            primal = _rel(r_l, 1.0, qp.h, Gx, sl)
-            gap_chk = float(sz_chk + sl @ y)
-            gap = float(sz + sl @ y)
-            res = max(primal, dual)
-            if not (np.isfinite(res) and np.isfinite(gap)):
+            ev = self._measure(x, s, z, sl, y, a, b)
+            if not (np.isfinite(ev.res) and np.isfinite(ev.gap)):
                 raise IPMFailure(f"non-finite residual at iteration {it}", factorizations)
-            gap_rel = gap_chk / max(1.0, abs(objective))
-            merit = max(res, gap_rel)
+            r_x, r_t, d2, r_l, objective, z_chk = ev.r_x, ev.r_t, ev.d2, ev.r_l, ev.objective, ev.z_chk
+            res, gap, gap_rel, merit, parts = ev.res, ev.gap, ev.gap_rel, ev.merit, ev.parts
             history.append(merit)
-            parts = (primal, dual, gap_rel)
             if merit <= tol:
                 status = IPMStatus.SOLVED
                 break
@@ -391,4 +484,5 @@ class ConeQPSolver:
             raise IPMFailure(
                 f"no convergence in {st.max_iterations} iterations (residual {res:.1e}, gap {gap_rel:.1e})", factorizations
             )
-        return IPMResult(x, s[0].copy(), np.ascontiguousarray(z_chk.T), y, factorizations, objective, status, *parts)
+        return IPMResult(x, s[0].copy(), np.ascontiguousarray(z_chk.T), y, factorizations, objective, status, *parts,
+                         warm_shift=shift)

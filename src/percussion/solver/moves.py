@@ -38,6 +38,7 @@ from threadpoolctl import threadpool_limits
 from ..discrete import DiscreteProblem
 from ..pieces import Fragment, find_fragments
 from ..scenario.settings import SolverSettings
+from .checkpoint import SolverState
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
 
 __all__ = ["MoveKind", "MoveRecord", "polish", "rigidified"]
@@ -106,11 +107,37 @@ def _candidates(pieces: list[Fragment], residual: float) -> list[tuple[MoveKind,
     return moves + [(MoveKind.RIGIDIFY, [p]) for p in deforming]
 
 
+#: Runs local solves, each a ``(name, state)`` pair, the first of them the polish's
+#: local solve number ``first``, and returns for each its end or its failure's message,
+#: in the order given (in parallel processes where it can).
+LocalSolves = Callable[[list[tuple[str, SolverState]], int], list["SolveOutput | str"]]
+
+
+def serial_local_solves(problem: DiscreteProblem, settings: SolverSettings, progress=None) -> LocalSolves:
+    """Local solves one after the other in this process; ``progress`` receives their
+    iteration records tagged with ``"move"``, the number of the local solve."""
+
+    def run(jobs, first):
+        out = []
+        for index, (name, state) in enumerate(jobs, start=first):
+            tagged = None if progress is None else (lambda rec, i=index: progress({"move": i, **rec}))
+            try:
+                with threadpool_limits(limits=1, user_api="blas"):
+                    out.append(run_continuation(problem, settings, state, name=name, progress=tagged))
+            except SolverFailure as exc:
+                out.append(str(exc))
+        return out
+
+    return run
+
+
 def polish(
     problem: DiscreteProblem,
     settings: SolverSettings,
     start: SolveOutput,
     progress: Callable[[dict], None] | None = None,
+    local_solves: LocalSolves | None = None,
+    batch: int = 1,
 ) -> tuple[SolveOutput | None, list[MoveRecord]]:
     """The moves from ``start`` (the best start's end) and every local solve made.
 
@@ -118,7 +145,12 @@ def polish(
     named ``"<start>+moves"`` whose ``history`` is the start's followed by the accepted
     local solves' and whose ``moves`` lists every local solve (:class:`MoveRecord` as
     dicts). ``progress`` receives the local solves' iteration records, tagged with
-    ``"move"`` (the index of the local solve)."""
+    ``"move"`` (the index of the local solve).
+
+    ``local_solves`` runs ``batch`` local solves of a round at a time (default:
+    :func:`serial_local_solves`, with ``progress``); the first of a batch that lowers ``J`` is accepted and the later
+    ones are dropped unrecorded, so the moves made, their records and the result are those
+    of the one-at-a-time polish whatever ``batch`` is."""
     if settings.moves <= 0 or problem.material.lam == 0:  # without the concave term nothing sticks
         return None, []
     t0 = time.perf_counter()
@@ -128,39 +160,40 @@ def polish(
     history = list(start.history)
     records: list[MoveRecord] = []
     round_ = 0
+    batch = max(1, int(batch))
+    run = local_solves or serial_local_solves(problem, settings, progress)
     while len(records) < settings.moves:
         pieces, _ = find_fragments(problem.mesh, best.beta, best.U.reshape(-1, 2), settings.move_threshold)
+        trials = [
+            (kind, group, floor)
+            for kind, group in _candidates(pieces, settings.move_residual)
+            for floor in settings.move_floors
+        ]
         accepted = None
-        for kind, group in _candidates(pieces, settings.move_residual):
-            U_moved = rigidified(problem, best.U, group)
-            for floor in settings.move_floors:
-                if len(records) >= settings.moves:
-                    break
-                index = len(records)
-                state = replace(
-                    initial_state(problem, settings), U=U_moved.copy(), beta=best.beta.copy(), q_path=(q,), floor=floor
-                )
-                tagged = None if progress is None else (lambda rec, i=index: progress({"move": i, **rec}))
-                t = time.perf_counter()
-                try:
-                    with threadpool_limits(limits=1, user_api="blas"):
-                        out = run_continuation(problem, settings, state, name=name, progress=tagged)
-                except SolverFailure as exc:
-                    records.append(
-                        MoveRecord(round_, kind, tuple(p.id for p in group), floor, best.objective, None, False, 0, 0,
-                                   time.perf_counter() - t, note=str(exc))
-                    )
+        while trials and accepted is None and len(records) < settings.moves:
+            size = min(batch, settings.moves - len(records))
+            chunk, trials = trials[:size], trials[size:]
+            jobs = [
+                (name, replace(initial_state(problem, settings), U=rigidified(problem, best.U, group), beta=best.beta.copy(),
+                               q_path=(q,), floor=floor))
+                for kind, group, floor in chunk
+            ]
+            t = time.perf_counter()
+            ends = run(jobs, len(records))
+            elapsed = time.perf_counter() - t
+            for (kind, group, floor), out in zip(chunk, ends):
+                ids = tuple(p.id for p in group)
+                if isinstance(out, str):
+                    records.append(MoveRecord(round_, kind, ids, floor, best.objective, None, False, 0, 0, elapsed, note=out))
                     continue
                 gain = out.objective < best.objective - settings.move_tolerance * abs(best.objective)
                 records.append(
-                    MoveRecord(round_, kind, tuple(p.id for p in group), floor, best.objective, out.objective, gain,
-                               out.iterations, out.conic_iterations, time.perf_counter() - t)
+                    MoveRecord(round_, kind, ids, floor, best.objective, out.objective, gain,
+                               out.iterations, out.conic_iterations, out.wall_time_s)
                 )
                 if gain:
-                    accepted = out
+                    accepted = replace(out, name=name)
                     break
-            if accepted is not None:
-                break
         if accepted is None:
             break
         history += [{"move": len(records) - 1, **h} for h in accepted.history]
