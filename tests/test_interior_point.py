@@ -258,3 +258,6 @@ def test_the_warm_shift_is_bounded_and_sized_by_the_typical_point(solved_step):
     fixed = ConeQPSolver(solver.qp, InteriorPointSettings(warm_shift_min=1e-3, warm_shift=1e-3))
     assert fixed.solve(a3, b3, r.x, warm=(r.z, r.y)).warm_shift == 1e-3
     assert solver.solve(a, b, r.x).warm_shift is None  # a cold start
+    # a step to a rougher tolerance than the final one keeps the fixed shift
+    rough = solver.solve(a * (1 + 1e-3), b * (1 + 1e-3), r.x, tol=1e-7, warm=(r.z, r.y))
+    assert rough.warm_shift == st.warm_shift and rough.status is IPMStatus.SOLVED

@@ -79,10 +79,12 @@ class InteriorPointSettings:
     pushed inside their cones by it (times their mean size), sized by the change:
     ``δ = clip(warm_shift_gain · median_g ρ_g, warm_shift_min, warm_shift)`` with
     ``ρ_g`` the relative change of point ``g``'s t-stationarity that the new costs make
-    at the warm point — ``warm_shift`` while the tangent floor falls (every rigid point's
+    at the warm point — ``warm_shift`` when the tangent floor falls (every rigid point's
     cost changes), near ``warm_shift_min`` in the tail of the alternation (a few cells
-    change at a crack front); a warm point that already meets the tolerance is taken as
-    it is; ``warm_shift_min ≥ warm_shift`` gives the fixed shift ``warm_shift``; ``refinement``: rounds of iterative refinement of the
+    change at a crack front); only the steps solved to ``tolerance`` are sized, those
+    solved to ``rough_tolerance`` (which choose the path) keep ``warm_shift``; a warm point
+    that already meets the tolerance is taken as it is; ``warm_shift_min ≥ warm_shift``
+    gives the fixed shift ``warm_shift`` everywhere; ``refinement``: rounds of iterative refinement of the
     corrector on the unreduced Newton system — none by default: on every case measured
     (``docs/performance.md``) a round changed no iteration count and ``J`` by at most
     1e-8 relative, at the cost of a back-substitution and the residual products, a fifth

@@ -296,8 +296,12 @@ class ConeQPSolver:
         shift is ``warm_shift``; in the tail of the alternation, where a step cracks a few
         cells at a front and most points keep their costs, it is near ``warm_shift_min``
         (a warm point pushed far inside must re-converge; one left near the boundary of
-        the cones that did not move does not). Returns ``(δ, None)`` or
-        ``(δ, result)``."""
+        the cones that did not move does not). The steps solved to a rougher tolerance
+        than ``settings.tolerance`` (the floor still falling, the intermediate stages of
+        the continuation: the steps that choose the path) keep ``warm_shift``: sized
+        there too, the continuation start of the heavy bar at 50 m/s ended at a
+        stationary point 1.9e-4 higher (``docs/performance.md``). Returns ``(δ, None)``
+        or ``(δ, result)``."""
         st = self.settings
         probe = self._warm_point(x, e, warm, st.warm_shift_min, dphi)
         ev = self._measure(x, *probe, a, b)
@@ -305,6 +309,8 @@ class ConeQPSolver:
             accepted = IPMResult(x, probe[0][0].copy(), np.ascontiguousarray(ev.z_chk.T), probe[3], 0, ev.objective,
                                  IPMStatus.SOLVED, *ev.parts, warm_shift=st.warm_shift_min)
             return st.warm_shift_min, accepted
+        if tol > st.tolerance:  # a rough step: the fixed shift (see the docstring)
+            return st.warm_shift, None
         z0 = np.abs(np.asarray(warm[0])[:, 0])
         rho = np.abs(dphi(probe[0][0]) - z0) / np.maximum(z0, 1e-300)
         return float(np.clip(st.warm_shift_gain * np.median(rho), st.warm_shift_min, st.warm_shift)), None
@@ -379,7 +385,7 @@ class ConeQPSolver:
         elif st.warm_shift_min >= st.warm_shift:  # a fixed shift
             shift = st.warm_shift
             s, z, sl, y = self._warm_point(x, e, warm, shift, dphi)
-        else:  # the shift sized by the change (see _warm_shift)
+        else:  # a warm point within tol is the answer; otherwise the shift (see _warm_shift)
             shift, accepted = self._warm_shift(x, e, warm, a, b, dphi, tol)
             if accepted is not None:
                 return accepted
