@@ -52,7 +52,8 @@ def main() -> None:
     for name, rows in phases.items():
         if not rows:
             continue
-        first = rows[0]["objective"] if name == "floor falling" else phases["floor falling"][-1]["objective"]
+        falling = phases["floor falling"]
+        first = rows[0]["objective"] if name == "floor falling" or not falling else falling[-1]["objective"]
         change = (rows[-1]["objective"] - first) / abs(first)
         ip = sum(h["ip_iterations"] for h in rows)
         print(f"{name}: {len(rows)} outer / {ip} IP iterations, J {first:.6e} -> {rows[-1]['objective']:.6e} "

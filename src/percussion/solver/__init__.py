@@ -50,7 +50,7 @@ from ..discrete import DiscreteProblem
 from ..functional import objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
-from .factorization import FactorizationUnavailable, check_factorization
+from .factorization import FactorizationUnavailable, check_factorization, resolve
 from .kernel_sets import preload_kernels
 from ..transfer import interpolate
 from .moves import MoveKind, MoveRecord, polish
@@ -307,7 +307,9 @@ def _run_in_processes(todo, problem, settings: SolverSettings, plan, handle, coa
     the last state each one reported."""
     ctx = fork_context()
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
-        preload_kernels(settings.interior_point)  # once here, not once per worker
+        ip = settings.interior_point
+        preload_kernels(ip)  # once here, not once per worker
+        resolve(ip.factorization, 2 * problem.n_nodes, ip.pardiso_min_unknowns)  # MKL too, where it is used
     events = ctx.Queue()
     procs = {
         name: ctx.Process(

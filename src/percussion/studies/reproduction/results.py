@@ -61,7 +61,7 @@ class Plan:
                 f"{slab}" + (f"; every case with {', '.join(self.sets)}" if self.sets else ""))
 
 
-FULL = Plan("full")
+FULL = Plan("full", objectivity_sizes=(20.0, 10.0, 5.0))
 QUICK = Plan("quick", bar_size=40.0, light_velocities=LIGHT_VELOCITIES, objectivity_sizes=(40.0, 20.0),
              objectivity_ring_sizes=(40.0, 20.0), ring_size=20.0, slab_size=19.05)
 
