@@ -19,6 +19,11 @@ the present ``β``, the tangent floor started again at each of ``move_floors`` i
 ``move_tolerance`` (relative) is accepted and a new round starts from it; the polish
 ends when a round accepts nothing, or when ``moves`` local solves have been made.
 
+The local solves of a round run in batches, each batch in parallel worker processes
+(``move_workers``, by default as many as the starts): of a batch, the first that is
+accepted wins and the later ones are dropped unrecorded, so the moves made and the result
+are those of one local solve at a time, whatever the batch size.
+
 Every local solve is a plain run of :func:`run_continuation`, so ``J`` never rises
 beyond the floor's slack within it and its end is a stationary point checked by the
 same KKT residual; an accepted move only ever lowers ``J``. The polish is
@@ -148,9 +153,9 @@ def polish(
     ``"move"`` (the index of the local solve).
 
     ``local_solves`` runs ``batch`` local solves of a round at a time (default:
-    :func:`serial_local_solves`, with ``progress``); the first of a batch that lowers ``J`` is accepted and the later
-    ones are dropped unrecorded, so the moves made, their records and the result are those
-    of the one-at-a-time polish whatever ``batch`` is."""
+    :func:`serial_local_solves`, with ``progress``); the first of a batch that lowers
+    ``J`` is accepted and the later ones are dropped unrecorded, so the moves made, their
+    records and the result are those of the one-at-a-time polish whatever ``batch`` is."""
     if settings.moves <= 0 or problem.material.lam == 0:  # without the concave term nothing sticks
         return None, []
     t0 = time.perf_counter()
