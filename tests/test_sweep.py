@@ -466,3 +466,36 @@ def test_a_lost_worker_leaves_no_case_computing(tmp_path):
         if child is not None and child.is_running():
             child.kill()  # do not leave it computing when the check fails
     assert not (tmp_path / case.name).exists()  # nothing published
+
+
+def test_a_case_runs_without_the_dask_workers_allocator_setting(tmp_path, monkeypatch):
+    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers (1.28 × the CPU time
+    of a solve at 8,000 elements): the case's process starts without it, with the rest of
+    the worker's environment."""
+    import dataclasses
+
+    import psutil
+
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    monkeypatch.setenv("PERCUSSION_TEST_SENTINEL", "kept")
+    source = "falling-bar"
+    [vary] = parse_vary(["before.velocity=[0,-12500]"], source, [*SET[:2], "mesh.nx=200"])
+    [case] = plan_cases(source, [vary], [*SET[:2], "mesh.nx=200"])
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(run_case(str(tmp_path / "env"), source, dataclasses.asdict(case))))
+    thread.start()
+    me, child, environ = psutil.Process(), None, None
+    deadline = time.monotonic() + 30
+    while environ is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+        child = next((c for c in me.children() if "percussion.studies.child" in " ".join(c.cmdline())), None)
+        if child is not None:
+            try:
+                environ = child.environ()
+            except psutil.Error:
+                child = None
+    assert environ is not None
+    child.kill()
+    thread.join(60)
+    assert environ.get("PERCUSSION_TEST_SENTINEL") == "kept"
+    assert "MALLOC_TRIM_THRESHOLD_" not in environ

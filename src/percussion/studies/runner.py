@@ -53,6 +53,20 @@ PARTIAL = ".partial"  # OUT/.partial/<case>/: attempts in progress (or interrupt
 _OK, _INPUT, _NOT_CONVERGED, _SOLVER, _INTERRUPTED = 0, 2, 3, 4, 130
 
 
+
+#: Environment variables of a Dask worker that the case's process must not inherit:
+#: Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` for the worker's own memory, which
+#: makes glibc map and unmap every large temporary array of the solver afresh (1.28 × the
+#: CPU time of one start at 8,000 elements, ``docs/performance.md``).
+WORKER_ONLY_ENVIRONMENT = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def child_environment(environ=None) -> dict[str, str]:
+    """The environment a case's ``percussion run`` starts with: this process's
+    (``environ``, default ``os.environ``) without :data:`WORKER_ONLY_ENVIRONMENT`."""
+    environ = os.environ if environ is None else environ
+    return {k: v for k, v in environ.items() if k not in WORKER_ONLY_ENVIRONMENT}
+
 def status_of(code: int) -> str:
     """``converged`` (0), ``not converged`` (3: outputs written), ``interrupted`` (130,
     Ctrl-C: the attempt is kept under ``.partial/`` to continue), else ``failed``."""
@@ -157,7 +171,7 @@ def run_case(out: str, source: str, case: dict) -> dict:
             log.write(f"$ {' '.join(cmd)}\n".encode())
             log.flush()
             code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  cwd=partial).returncode
+                                  cwd=partial, env=child_environment()).returncode
         wall = time.perf_counter() - t0
         with open(log_path, "rb") as log:
             log.seek(start)
