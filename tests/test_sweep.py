@@ -469,7 +469,7 @@ def test_a_lost_worker_leaves_no_case_computing(tmp_path):
 
 
 def test_a_case_runs_without_the_dask_workers_allocator_setting(tmp_path, monkeypatch):
-    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers (1.28 × the CPU time
+    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers (1.5 × the CPU time
     of a solve at 8,000 elements): the case's process starts without it, with the rest of
     the worker's environment."""
     import dataclasses

@@ -241,7 +241,7 @@ Writes to DIR (default results/reproduction/):
   run.json          wall time, cases run and kept, the machine
   runs/             the cases (`percussion sweep` folders)
 The full run uses the paper's meshes (bars 200 x 10; the ring and the slab at their
-scenarios' sizes; 34 minutes measured on 2 shared cores); --quick coarse ones and fewer speeds (a
+scenarios' sizes; 37 minutes measured on 2 cores); --quick coarse ones and fewer speeds (a
 few minutes). The same command into the same DIR reuses every finished case. Exit codes:
 0 all converged, 2 bad input, 3 some cases not converged, 4 some failed (the report is
 written in both), 130 interrupted. See docs/reproduction.md.

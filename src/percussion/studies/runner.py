@@ -56,8 +56,9 @@ _OK, _INPUT, _NOT_CONVERGED, _SOLVER, _INTERRUPTED = 0, 2, 3, 4, 130
 
 #: Environment variables of a Dask worker that the case's process must not inherit:
 #: Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` for the worker's own memory, which
-#: makes glibc map and unmap every large temporary array of the solver afresh (1.28 × the
-#: CPU time of one start at 8,000 elements, ``docs/performance.md``).
+#: makes glibc map and unmap every large temporary array of the solver afresh (1.5 × the
+#: CPU time of one start at 8,000 elements, a third of it in the kernel,
+#: ``docs/performance.md``).
 WORKER_ONLY_ENVIRONMENT = ("MALLOC_TRIM_THRESHOLD_",)
 
 
