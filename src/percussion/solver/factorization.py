@@ -227,15 +227,11 @@ def resolve(name: str, n: int, pardiso_min_unknowns: int) -> str:
 
 
 def factorization(name: str, indices: np.ndarray, indptr: np.ndarray, n: int):
-    """The factorization ``name`` (``"qdldl"`` or ``"pardiso"``; ``"auto"`` with its
-    default threshold, :func:`resolve`) of the pattern ``(indices, indptr)``;
+    """The factorization ``name`` (``"qdldl"`` or ``"pardiso"``: ``"auto"`` is resolved
+    first, :func:`resolve`) of the pattern ``(indices, indptr)``;
     :class:`FactorizationUnavailable` where ``"pardiso"`` cannot be loaded."""
-    if name == "auto":
-        from ..scenario.settings import InteriorPointSettings
-
-        name = resolve(name, n, InteriorPointSettings().pardiso_min_unknowns)
     if name == "qdldl":
         return QdldlFactorization(indices, indptr, n)
     if name == "pardiso":
         return PardisoFactorization(indices, indptr, n)
-    raise ValueError(f"unknown factorization {name!r}; known: 'auto', 'qdldl', 'pardiso'")
+    raise ValueError(f"unknown factorization {name!r}; known: 'qdldl', 'pardiso' ('auto' is resolved first)")
