@@ -20,6 +20,7 @@ from typing import Callable
 from . import scenario as _scenario
 from .discrete import discretize
 from .mesh import build_mesh
+from .plausibility import damage_length_warning
 from .result import Result
 from .scenario import Scenario, ScenarioError
 from .solver import Checkpoint, load_checkpoint, solve_problem
@@ -138,6 +139,9 @@ def solve(
     if earlier is not None:
         beta_before, U_before, T_before = _state_from_result(scenario, mesh, earlier, beta_before, U_before)
     problem = discretize(scenario, mesh=mesh, beta_before=beta_before, U_before=U_before)
+    # what the run tells: how the mesh was made, the setup's own warnings, the damage length against the mesh
+    length = damage_length_warning(scenario.material, mesh.h)
+    problem = replace(problem, warnings=mesh.notes + problem.warnings + ((length,) if length else ()))
     coarse = None
     if "coarse" in scenario.solver.starts:
         coarse, why = _coarse_problem(scenario, problem)

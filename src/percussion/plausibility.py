@@ -24,13 +24,33 @@ rigid one) **and** ``V < MM_PER_S_SUSPECT = 100``, i.e. the numbers read as an i
 in m/s (1 to 100 m/s) typed where mm/s are expected. A body at rest struck by a
 percussion is not checked (no impact speed was typed). The built-ins run at 12.5 and
 25 m/s (``V`` at least 0.2 × the smallest scale) and are not warned.
+
+**The damage length against the mesh.** The only length of the functional is that of the
+damage gradient ``k|grad β|²`` (paper eq. 14): weighed against the cohesion ``2w(1 − β)``
+it gives ``sqrt(k/w)``, against the damage viscosity ``c[β]²`` (eq. 15) ``sqrt(k/c)`` (mm,
+with ``k`` in N and ``w, c`` in N/mm²; a zero ``w`` or ``c`` gives no length).
+:func:`damage_length_warning` warns when one of them is below the mean element size
+``h̄``: the gradient term cannot then spread a band over more than one element, so the
+damage bands are one element wide and the damaged area changes with the mesh
+(``docs/mesh_objectivity.md``). ``k = 0`` has no damage length at all and is warned the
+same way. Every built-in is warned (the printed bar: ``sqrt(k/w) = 0.007 mm`` against
+``h̄ = 20 mm``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["check_collision", "speed_warning", "speed_scales", "GRAZING", "SLOW", "MM_PER_S_SUSPECT"]
+__all__ = [
+    "check_collision",
+    "speed_warning",
+    "speed_scales",
+    "damage_lengths",
+    "damage_length_warning",
+    "GRAZING",
+    "SLOW",
+    "MM_PER_S_SUSPECT",
+]
 
 GRAZING = 1e-6  # |U-·N| at most this × max |U-|: the node grazes (neither approaches nor separates)
 SLOW = 1e-3  # V below this × every material speed scale: implausibly slow
@@ -112,4 +132,29 @@ def speed_warning(material, h: float, V: float, shown: str) -> str | None:
         f"velocities are in mm/s: {shown} is {V:.3g} mm/s, more than {1 / SLOW:.0f} times below every speed "
         f"scale of the material ({listed} mm/s): the body can only move rigidly; did you mean m/s "
         f"(multiply by 1000)?"
+    )
+
+
+def damage_lengths(material) -> dict[str, float]:
+    """The damage lengths (mm) of the module docstring, ``{"sqrt(k/w)": ..., "sqrt(k/c)": ...}``,
+    for the nonzero ``w`` and ``c``."""
+    constants = {"sqrt(k/w)": material.w, "sqrt(k/c)": material.c}
+    return {name: float(np.sqrt(material.k / v)) for name, v in constants.items() if v > 0}
+
+
+def damage_length_warning(material, h: float) -> str | None:
+    """The warning of the module docstring when a damage length is below the mean element
+    size ``h`` (mm), or None."""
+    below = {name: v for name, v in damage_lengths(material).items() if v < h}
+    if not below:
+        return None
+    if material.k == 0:
+        what = f"k = 0: the damage has no length (no gradient term) to set against the mean element size {h:.3g} mm"
+    else:
+        lengths = " and ".join(f"{name} = {v:.2g} mm" for name, v in below.items())
+        what = (f"the damage length{'s' if len(below) > 1 else ''} {lengths} {'are' if len(below) > 1 else 'is'} "
+                f"below the mean element size {h:.3g} mm")
+    return (
+        f"{what}: the damage bands will be one element wide, and the damaged area will change with the mesh "
+        f"(docs/mesh_objectivity.md)"
     )

@@ -40,10 +40,13 @@ PLANE_TOL = 1e-6  # z coordinates of a mesh file may vary by this × its diamete
 
 @dataclass(frozen=True, eq=False)
 class QuadMesh:
-    """Nodes ``(n_nodes, 2)`` and counter-clockwise Q1 cells ``(n_cells, 4)``."""
+    """Nodes ``(n_nodes, 2)`` and counter-clockwise Q1 cells ``(n_cells, 4)``; ``notes``:
+    what a run should tell about how the mesh was made (e.g. triangles of a mesh file
+    split into quadrilaterals), passed on to its warnings."""
 
     nodes: np.ndarray
     cells: np.ndarray
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         nodes = np.ascontiguousarray(self.nodes, dtype=float)
