@@ -370,7 +370,10 @@ def test_on_a_terminal_one_line_is_redrawn_on_stderr(tmp_path):
     assert out.count("\n") == 1 and out.startswith("percussion: tiny-bar: J = ")
     assert text.count("\r\x1b[2K") > 10 and "stage 1/1 q=1.01" in text and " KKT=" in text
     assert "percussion: [" not in text  # no log lines
-    assert text.endswith("\x1b[?25h\r\x1b[1A\x1b[2K")  # the cursor back, the line erased
+    # the cursor back, the line erased; then only the warnings (the printed k's damage length)
+    live, *warnings = text.split("percussion: warning: ")
+    assert live.endswith("\x1b[?25h\r\x1b[1A\x1b[2K")
+    assert len(warnings) == 1 and warnings[0].startswith("the damage lengths") and warnings[0].endswith("\r\n")
 
 
 # ---------------------------------------------------------------- pictures

@@ -43,7 +43,7 @@ from percussion.studies.sweep import LOCK_FILE
 from percussion.studies.table import lookup
 
 RUN_FILES = ("summary.json", "result.vtu", "damage.png", "velocity.png", "divergence.png", "fragments.png",
-             "lines.csv", "lines.png")  # what percussion run writes (README, Outputs)
+             "lines.csv", "lines.png", "temperature.png")  # what percussion run writes (README, Outputs)
 SET = ["mesh.nx=50", "mesh.ny=2", 'solver.starts=["continuation"]']
 SET_ARGS = [a for s in SET for a in ("--set", s)]
 THREE = "before.velocity=[0,-1000];[0,-6250];[0,-12500]"

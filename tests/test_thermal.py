@@ -39,6 +39,7 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -221,7 +222,7 @@ def test_without_a_thermal_table_nothing_changes(slab, tmp_path):
     """No ``[thermal]``: the same solution, the same summary without ``thermal``, no
     ``T_plus``/``T_rise`` and no temperature.png; the TOML writer leaves the table out
     and writes it back when present."""
-    plain = load("slab-impact", SLAB[:-1])
+    plain = dataclasses.replace(load("slab-impact", SLAB[:-1]), thermal=None)  # the built-in has [thermal]
     assert plain.thermal is None and "[thermal]" not in to_toml(plain)
     result = percussion.solve(plain)
     np.testing.assert_array_equal(result.U, slab.U)
@@ -269,7 +270,6 @@ def test_the_outputs(bar, bar_dir):
         (["thermal.heat_capacity=0"], "thermal.heat_capacity = 0 is out of range"),
         ([f"thermal.heat_capacity={C}", "thermal.contact_share=2"], "thermal.contact_share = 2 is out of range"),
         ([f"thermal.heat_capacity={C}", "thermal.temperature_before=-5"], "absolute temperature"),
-        (["thermal.contact_share=0.5"], "thermal.heat_capacity is missing"),
         ([f"thermal.heat_capacity={C}", "thermal.capacity=1"], "unknown key thermal.capacity"),
         (['thermal.heat_capacity="880"'], "thermal.heat_capacity"),
     ],

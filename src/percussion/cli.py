@@ -81,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     _sweep_parser(sub)
     _calibrate_parser(sub)
     _reproduce_parser(sub)
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    sub.add_parser("scenarios", help="list the built-in scenarios, one line each (the description of each file)")
     show = sub.add_parser("show", help="print a built-in scenario's TOML (copy it to edit)")
     show.add_argument("name")
     return p
@@ -380,8 +380,12 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "scenarios":
-            for name in builtin_names():
-                print(name)
+            from .scenario import load
+
+            names = builtin_names()
+            width = max(map(len, names))
+            for name in names:
+                print(f"{name:<{width}}  {load(name).description or ''}".rstrip())
             return EXIT_OK
         if args.command == "show":
             print(builtin_text(args.name), end="")

@@ -225,22 +225,30 @@ def plot_damage(path: str | Path, mesh: QuadMesh, beta: np.ndarray, title: str,
                       conditions=conditions)
 
 
-def plot_temperature(path: str | Path, mesh: QuadMesh, T_rise: np.ndarray, title: str, hottest: int,
+def plot_temperature(path: str | Path, mesh: QuadMesh, T_rise: np.ndarray, title: str, hottest,
                      conditions: Conditions = NO_CONDITIONS, label: str = "T+ − T- (K)") -> Path:
     """The temperature rise ``T+ − T-`` per cell (K) on ``inferno`` from 0 (black) to the
-    largest rise (light yellow), the ``hottest`` cell ringed with its rise and position."""
+    largest rise (light yellow), the ``hottest`` cell (an index, or the indices of the
+    cells as hot as the hottest, e.g. a symmetric pair) ringed, labelled with the rise and
+    the positions (of a pair, both; of more, the first and how many more)."""
     T_rise = _check(T_rise, mesh.n_cells, "cell")
+    cells = np.atleast_1d(np.asarray(hottest, dtype=np.int64))
+    hottest = int(cells[0])
     fig, ax, wide, handles = _figure(mesh, title, conditions)
     quads = PolyCollection(mesh.nodes[mesh.cells], array=T_rise, cmap="inferno", edgecolors="face", linewidths=0.2)
     quads.set_clim(0.0, max(float(T_rise.max()), 1e-300))
     ax.add_collection(quads)
     _colorbar(fig, ax, quads, label, wide)
+    ringed = mesh.cell_centroids[cells]
+    ax.plot(ringed[:, 0], ringed[:, 1], linestyle="none", marker="o", markersize=9, markerfacecolor="none",
+            markeredgecolor="cyan", markeredgewidth=1.5, zorder=6)
     x, y = mesh.cell_centroids[hottest]
-    ax.plot([x], [y], marker="o", markersize=9, markerfacecolor="none", markeredgecolor="cyan", markeredgewidth=1.5,
-            zorder=6)
     lo, hi = mesh.bounding_box
     right = x <= 0.5 * float(lo[0] + hi[0])
-    ax.annotate(f"hottest: +{T_rise[hottest]:.3g} K at ({x:.0f}, {y:.0f}) mm", (x, y), textcoords="offset points",
+    where = " and ".join(f"({a:.0f}, {b:.0f})" for a, b in ringed)  # one cell or a pair: each named
+    if len(ringed) > 2:
+        where = f"({x:.0f}, {y:.0f}) and {len(ringed) - 1} more cells (ringed)"
+    ax.annotate(f"hottest: +{T_rise[hottest]:.3g} K at {where} mm", (x, y), textcoords="offset points",
                 xytext=(8 if right else -8, 8), ha="left" if right else "right", fontsize=8, zorder=7,
                 bbox=dict(boxstyle="round,pad=0.2", facecolor="white", edgecolor="none", alpha=0.8))
     _conditions_legend(fig, ax, handles, wide)

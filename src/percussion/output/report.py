@@ -46,6 +46,8 @@ __all__ = [
     "title_tag",
     "vtu_field_data",
     "FRAGMENT_THRESHOLD",
+    "HOTTEST_TIE",
+    "hottest_cells",
     "OUTPUT_FILES",
 ]
 
@@ -55,6 +57,9 @@ FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
 AMBIGUITY_GAP = 0.005
 # two starts ending within this relative gap of J, with the same pieces, found one point
 SAME_POINT = 1e-6
+# cells whose temperature rise is within this share of the largest are as hot as the hottest
+# (the mirror cell of a symmetric body differs from it by rounding, ~1e-10)
+HOTTEST_TIE = 1e-6
 
 OUTPUT_FILES = (
     "summary.json",
@@ -296,11 +301,21 @@ def temperature_of(result: Result) -> Temperature | None:
     return temperature(result, result.scenario.thermal, result.T_before)
 
 
+def hottest_cells(T_rise: np.ndarray) -> np.ndarray:
+    """The cells as hot as the hottest: a rise of at least ``(1 − HOTTEST_TIE)`` times the
+    largest (the hottest first, then by cell index), e.g. both cells of a symmetric pair."""
+    T_rise = np.asarray(T_rise, dtype=float)
+    top = int(np.argmax(T_rise))
+    tied = np.flatnonzero(T_rise >= (1.0 - HOTTEST_TIE) * T_rise[top]) if T_rise[top] > 0 else np.array([top])
+    return np.concatenate([[top], tied[tied != top]]).astype(np.int64)
+
+
 def summary(result: Result, fragments=None, temp: Temperature | None = None) -> dict:
     """The ``summary.json`` dictionary (plain JSON types only); ``fragments`` as found by
     :func:`find_fragments` and ``temp`` by :func:`temperature_of` when the caller has them
     already. ``units`` names the unit of every number (:mod:`percussion.output.units`).
-    With a ``[thermal]`` table it has ``thermal`` (:func:`thermal_summary`), else not."""
+    With a ``[thermal]`` table it has ``thermal`` (:func:`thermal_summary`, its ``hottest``
+    with ``tied``: the other cells of :func:`hottest_cells`), else not."""
     if temp is None:
         temp = temperature_of(result)
     if fragments is None:
@@ -350,6 +365,12 @@ def summary(result: Result, fragments=None, temp: Temperature | None = None) -> 
     }
     if temp is not None:
         data["thermal"] = thermal_summary(result, temp, damaged_below=FRAGMENT_THRESHOLD)
+        hottest = data["thermal"]["hottest"]
+        hot = hottest_cells(temp.T_rise)
+        if hot[0] != hottest["cell"]:  # pragma: no cover - both are the first largest rise
+            raise AssertionError("thermal_summary's hottest cell is not the first largest rise")
+        hottest["tied"] = [{"cell": int(c), "centroid": [float(v) for v in result.mesh.cell_centroids[c]]}
+                           for c in hot[1:]]
     return data
 
 
@@ -458,7 +479,7 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
         paths["temperature"] = plot_temperature(
             out / "temperature.png", result.mesh, temp.T_rise,
             f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity / 1e6:.4g} J/(kg K)) — {tag}",
-            data["thermal"]["hottest"]["cell"], conditions=drawn, label=f"T+ − T- (K), {shown}",
+            hottest_cells(temp.T_rise), conditions=drawn, label=f"T+ − T- (K), {shown}",
         )
     atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
     return {"summary": data, "paths": paths}

@@ -130,6 +130,8 @@ UNITS: dict[str, str] = {
     "thermal.hottest.centroid": "mm",
     "thermal.hottest.T_rise": "K",
     "thermal.hottest.T_plus": "K",
+    "thermal.hottest.tied[].cell": "1 (cell index)",
+    "thermal.hottest.tied[].centroid": "mm",
     "thermal.hottest.*": "1",
     "thermal.hot_region.fraction_of_max": "1",
     "thermal.hot_region.n_cells": "1",

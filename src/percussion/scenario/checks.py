@@ -16,7 +16,7 @@ from typing import Any
 from .messages import _Context, _join, _leaf, _suggest, _type_name, show
 from .model import Before, Geometry, Material, MeshSpec, Scenario, Thermal
 from .settings import SolverSettings
-from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _string, _wrong_type
+from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _description, _string, _wrong_type
 
 __all__ = ["from_dict"]
 
@@ -170,6 +170,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
     if "name" not in data:
         raise ctx.error("name", 'name is missing: the scenario needs a name, e.g. name = "falling-bar"')
     name = _string(ctx, "name", data["name"])
+    description = _description(ctx, "description", data["description"]) if "description" in data else None
     parts = {key: _read_section(ctx, key, data) for key in _SECTIONS}
     geometry, mesh = Geometry(**parts["geometry"]), MeshSpec(**parts["mesh"])
     _check_geometry(ctx, geometry, mesh)
@@ -217,6 +218,7 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
         before=Before(**parts["before"]),
         solver=settings,
         thermal=None if thermal is None else Thermal(**thermal),
+        description=description,
         base_dir=base_dir,
         source=ctx.source,
     )

@@ -178,7 +178,9 @@ class Thermal:
 class Scenario:
     """A checked scenario: the body, its mesh, its material, what stops or strikes it,
     its state before the collision, the solver settings and, optionally, the
-    ``[thermal]`` table (None: no temperature computed)."""
+    ``[thermal]`` table (None: no temperature computed). ``description``: one line saying
+    what the scenario is (``percussion scenarios`` lists it); not a parameter of the
+    collision, so it is left out of equality and of ``to_dict``."""
 
     name: str
     geometry: Geometry
@@ -190,6 +192,7 @@ class Scenario:
     before: Before = field(default_factory=Before)
     solver: SolverSettings = field(default_factory=SolverSettings)
     thermal: Thermal | None = None
+    description: str | None = field(default=None, compare=False)
     base_dir: Path | None = None  # folder of the TOML file, for relative paths
     source: str = field(default="<dict>", compare=False)  # file name, for messages
 

@@ -83,7 +83,7 @@ def _apply_override(data: dict, item: str, label: str) -> dict[str, str]:
     spec = section.keys[leaf] if leaf is not None else None
     if spec is not None and len(rest) == 2:  # a key of a nested table
         spec = spec.table.keys[rest[1][0]]
-    is_string = top == "name" or (spec is not None and spec.convert is _string)
+    is_string = top in ("name", "description") or (spec is not None and spec.convert is _string)
     value = _parse_value(item, text.strip(), is_string)
     if index is None and leaf is None:
         data[top] = value

@@ -362,7 +362,18 @@ _SECTIONS: dict[str, _Section] = {
         optional=True,
     ),
 }
-_TOP_KEYS = ["name", *_SECTIONS]
+_TOP_KEYS = ["name", "description", *_SECTIONS]
+
+
+def _description(ctx: _Context, path: str, value: Any) -> str:
+    """The top-level ``description``: one line of text, not blank."""
+    text = _string(ctx, path, value)
+    if not text.strip():
+        raise ctx.error(path, f"{path} = {show(value)} is blank: give one line saying what the scenario is, or leave it out")
+    if "\n" in text or "\r" in text:
+        raise ctx.error(path, f"{path} = {show(value)} has a line break: the description is one line "
+                              f"(put more in a # comment)")
+    return text.strip()
 _KINDS = ("rectangle", "mesh", "annulus")
 # the keys each geometry kind requires (a rectangle also needs a mesh form, see _check_mesh_form)
 _REQUIRED = {

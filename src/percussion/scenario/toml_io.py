@@ -80,7 +80,8 @@ def _section_dict(obj: Any, section: _Section) -> dict[str, Any]:
 
 
 def to_dict(scenario: Scenario) -> dict[str, Any]:
-    """The fully resolved scenario with the TOML key names (JSON-serializable, no ``base_dir``)."""
+    """The fully resolved scenario with the TOML key names (JSON-serializable, no ``base_dir``):
+    the parameters of the collision, so without the ``description``."""
     out: dict[str, Any] = {"name": scenario.name}
     for name, section in _SECTIONS.items():
         value = getattr(scenario, name)
@@ -94,5 +95,9 @@ def to_dict(scenario: Scenario) -> dict[str, Any]:
 
 
 def to_toml(scenario: Scenario) -> str:
-    """:func:`to_dict` as TOML text; :func:`load` reads it back to an equal scenario."""
-    return "# percussion scenario, fully resolved (units: N, mm, s)\n" + tomli_w.dumps(to_dict(scenario))
+    """:func:`to_dict` as TOML text, with the ``description``; :func:`load` reads it back to an
+    equal scenario."""
+    data = to_dict(scenario)
+    if scenario.description is not None:
+        data = {"name": data.pop("name"), "description": scenario.description, **data}
+    return "# percussion scenario, fully resolved (units: N, mm, s)\n" + tomli_w.dumps(data)
