@@ -90,20 +90,21 @@ def folded_mesh_file(folder: Path) -> None:
     write_quads(folder / "body.vtu", nodes, m.cells)
 
 
-def triangle_mesh_file(folder: Path) -> None:
+def quadratic_triangle_mesh_file(folder: Path) -> None:
+    """6-node triangles (their mid-edge nodes are not read: the test is of the type)."""
     m = bar_mesh()
     tris = np.vstack([m.cells[:, [0, 1, 2]], m.cells[:, [0, 2, 3]]])
     points = np.column_stack([m.nodes, np.zeros(m.n_nodes)])
-    meshio.write(folder / "body.vtu", meshio.Mesh(points, [("triangle", tris)]))
+    meshio.write(folder / "body.vtu", meshio.Mesh(points, [("triangle6", np.hstack([tris, tris]))]))
 
 
-def mixed_mesh_file(folder: Path) -> None:
-    """Quadrilaterals, except the last cell split in two triangles."""
+def degenerate_triangle_mesh_file(folder: Path) -> None:
+    """Triangles, the first one replaced by nodes 0, 1, 2 of the bottom edge (on one line)."""
     m = bar_mesh()
-    last = m.cells[-1]
+    tris = np.vstack([m.cells[:, [0, 1, 2]], m.cells[:, [0, 2, 3]]])
+    tris[0] = [0, 1, 2]
     points = np.column_stack([m.nodes, np.zeros(m.n_nodes)])
-    cells = [("quad", m.cells[:-1]), ("triangle", np.array([last[[0, 1, 2]], last[[0, 2, 3]]]))]
-    meshio.write(folder / "body.vtu", meshio.Mesh(points, cells))
+    meshio.write(folder / "body.vtu", meshio.Mesh(points, [("triangle", tris)]))
 
 
 def duplicate_node_mesh_file(folder: Path) -> None:
@@ -281,16 +282,17 @@ CASES = [
         files=folded_mesh_file,
     ),
     case(
-        "mesh file with triangles only",
-        "body.vtu has no quadrilateral cells (it has ['triangle'])",
+        "mesh file with quadratic triangles",
+        "body.vtu has surface cells other than 4-node quadrilaterals and 3-node triangles (80 triangle6)",
         replace=[MESH_KIND],
-        files=triangle_mesh_file,
+        files=quadratic_triangle_mesh_file,
     ),
     case(
-        "mesh file with quadrilaterals and triangles",
-        "body.vtu mixes quadrilaterals with other surface cells (2 triangle)",
+        "mesh file with a degenerate triangle",
+        "body.vtu: 1 triangle(s) are degenerate (zero area: their three nodes on one line); triangle 0 has "
+        "nodes [0, 1, 2] at [[0.0, 0.0], [200.0, 0.0], [400.0, 0.0]]",
         replace=[MESH_KIND],
-        files=mixed_mesh_file,
+        files=degenerate_triangle_mesh_file,
     ),
     case(
         "mesh file with duplicate nodes",

@@ -48,10 +48,10 @@ def test_read_quadrilateral_file_and_reorient(tmp_path):
     assert r.n_cells == 6 and r.cell_areas.sum() == pytest.approx(6.0)
 
 
-def test_read_rejects_triangles_and_missing_files(tmp_path):
-    path = tmp_path / "t.vtu"
-    meshio.write(path, meshio.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), [("triangle", [[0, 1, 2]])]))
-    with pytest.raises(MeshError, match="no quadrilateral cells"):
+def test_read_rejects_a_file_without_surface_cells_and_missing_files(tmp_path):
+    path = tmp_path / "t.vtu"  # (triangles are split into quadrilaterals: tests/test_triangle_meshes.py)
+    meshio.write(path, meshio.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), [("line", [[0, 1], [1, 2]])]))
+    with pytest.raises(MeshError, match=r"has no quadrilateral or triangular cells \(it has \['line'\]\)"):
         read(path)
     with pytest.raises(MeshError, match="cannot read"):
         read(tmp_path / "missing.msh")

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .triangles import DEGENERATE, quadrangulate, signed_areas
+
 __all__ = ["MeshError", "QuadMesh", "rectangle", "from_arrays", "read"]
 
 
@@ -212,10 +214,12 @@ def _check_duplicates(nodes: np.ndarray, cells: np.ndarray) -> None:
 
 
 def _other_surface_cell(kind: str) -> bool:
-    """A meshio 2-D cell type other than the 4-node quadrilateral (triangles, 8- to
-    121-node quadrilaterals, polygons, VTK Lagrange cells)."""
+    """A meshio 2-D cell type other than the 4-node quadrilateral and the 3-node triangle
+    (6- to 66-node triangles, 8- to 121-node quadrilaterals, polygons, VTK Lagrange cells)."""
     k = kind.lower()
-    return k != "quad" and k.startswith(("triangle", "quad", "polygon", "vtk_lagrange_triangle", "vtk_lagrange_quad"))
+    return k not in ("quad", "triangle") and k.startswith(
+        ("triangle", "quad", "polygon", "vtk_lagrange_triangle", "vtk_lagrange_quad")
+    )
 
 
 def from_arrays(nodes, cells) -> QuadMesh:
@@ -244,11 +248,15 @@ def rectangle(length: float, height: float, nx: int, ny: int, origin=(0.0, 0.0))
 
 
 def read(path: str | Path) -> QuadMesh:
-    """Read the quadrilateral cells of any mesh file meshio reads (.msh, .vtu, .xdmf, ...).
+    """Read the 4-node quadrilaterals and 3-node triangles of any mesh file meshio reads
+    (.msh, .vtu, .xdmf, ...).
 
-    Only nodes used by a quadrilateral are kept; clockwise cells are reoriented. Lines
-    and vertices (boundary tags) are ignored; other surface cells (triangles, 8- or 9-node
-    quadrilaterals, polygons) and points off the plane ``z = constant`` are refused.
+    Only nodes used by a cell are kept; clockwise cells are reoriented. Triangles are
+    split into three quadrilaterals each (:func:`~.triangles.quadrangulate`; with them,
+    quadrilaterals that share an edge with a triangle are split into four), which the
+    mesh's :attr:`~QuadMesh.notes` say. Lines and vertices (boundary tags) are ignored;
+    other surface cells (6-node triangles, 8- or 9-node quadrilaterals, polygons),
+    degenerate triangles and points off the plane ``z = constant`` are refused.
     """
     import meshio
 
@@ -269,20 +277,23 @@ def read(path: str | Path) -> QuadMesh:
         raise MeshError(f"cannot read mesh file {path}: {detail or 'meshio gave up on it'}") from None
     if said.getvalue():  # what meshio said about a file it did read: pass it on
         sys.stderr.write(said.getvalue())
-    quads = [b.data for b in m.cells if b.type == "quad"]
-    if not quads:
-        kinds = sorted({b.type for b in m.cells})
-        raise MeshError(f"mesh file {path} has no quadrilateral cells (it has {kinds})")
+    quads = [np.asarray(b.data, dtype=np.int64).reshape(-1, 4) for b in m.cells if b.type == "quad"]
+    triangles = [np.asarray(b.data, dtype=np.int64).reshape(-1, 3) for b in m.cells if b.type == "triangle"]
     others = sorted({b.type for b in m.cells if _other_surface_cell(b.type)})
     if others:
         counts = ", ".join(f"{sum(len(b.data) for b in m.cells if b.type == k)} {k}" for k in others)
         raise MeshError(
-            f"mesh file {path} mixes quadrilaterals with other surface cells ({counts}): only 4-node "
-            f"quadrilaterals are supported, and dropping the others would leave holes in the body"
+            f"mesh file {path} has surface cells other than 4-node quadrilaterals and 3-node triangles "
+            f"({counts}): only those two are supported, and dropping the others would leave holes in the body"
         )
-    cells = np.concatenate(quads).astype(np.int64)
-    used, cells = np.unique(cells, return_inverse=True)
-    cells = cells.reshape(-1, 4)
+    if not quads and not triangles:
+        kinds = sorted({b.type for b in m.cells})
+        raise MeshError(f"mesh file {path} has no quadrilateral or triangular cells (it has {kinds})")
+    quads = np.concatenate(quads) if quads else np.zeros((0, 4), dtype=np.int64)
+    triangles = np.concatenate(triangles) if triangles else np.zeros((0, 3), dtype=np.int64)
+    used, renumbered = np.unique(np.concatenate([quads.ravel(), triangles.ravel()]), return_inverse=True)
+    cells = renumbered[: quads.size].reshape(-1, 4)
+    tri = renumbered[quads.size:].reshape(-1, 3)
     points = np.asarray(m.points, dtype=float)[used]
     nodes = points[:, :2]
     if points.shape[1] > 2:
@@ -293,11 +304,17 @@ def read(path: str | Path) -> QuadMesh:
                 f"mesh file {path} is not plane: its z coordinates range over [{z.min():.6g}, {z.max():.6g}]; "
                 f"the body must lie in a plane z = constant"
             )
-    p = nodes[cells]
-    signed = 0.5 * np.sum(
-        p[..., 0] * np.roll(p[..., 1], -1, axis=1) - np.roll(p[..., 0], -1, axis=1) * p[..., 1], axis=1
-    )
+    signed = signed_areas(nodes, cells)
     cells[signed < 0] = cells[signed < 0][:, ::-1]
+    if tri.size:
+        file_nodes = np.asarray(m.points, dtype=float)[:, :2]
+        try:  # the file's own cells first, in its node numbering
+            if len(cells):
+                _check(file_nodes, used[cells])
+            _check_duplicates(file_nodes, used[np.concatenate([cells.ravel(), tri.ravel()])])
+        except MeshError as exc:
+            raise MeshError(f"mesh file {path}: {exc}") from None
+        return _split_triangles(path, nodes, tri, cells, used)
     try:
         return QuadMesh(nodes, cells)
     except MeshError:
@@ -308,3 +325,35 @@ def read(path: str | Path) -> QuadMesh:
     except MeshError as exc:
         raise MeshError(f"mesh file {path}: {exc}") from None
     raise AssertionError("a mesh refused after renumbering passed before it")  # pragma: no cover
+
+
+def _split_triangles(path: Path, nodes: np.ndarray, triangles: np.ndarray, quads: np.ndarray,
+                     used: np.ndarray) -> QuadMesh:
+    """The mesh of :func:`read` when the file has triangles: degenerate ones refused (in the
+    file's node numbering), clockwise ones reoriented, then :func:`~.triangles.quadrangulate`."""
+    extent = float(np.hypot(*(nodes.max(axis=0) - nodes.min(axis=0))))
+    area = signed_areas(nodes, triangles)
+    flat = np.flatnonzero(np.abs(area) <= DEGENERATE * max(extent, np.finfo(float).tiny) ** 2)
+    if flat.size:
+        i = int(flat[0])
+        raise MeshError(
+            f"mesh file {path}: {flat.size} triangle(s) are degenerate (zero area: their three nodes on one line); "
+            f"triangle {i} has nodes {used[triangles[i]].tolist()} at {np.round(nodes[triangles[i]], 6).tolist()}"
+        )
+    triangles = triangles.copy()
+    triangles[area < 0] = triangles[area < 0][:, ::-1]
+    split_nodes, cells, quads_split = quadrangulate(nodes, triangles, quads)
+    said = (f"mesh file {path.name}: its {len(triangles)} triangle(s) are split into three quadrilaterals each "
+            f"(through the centroid and the edge midpoints)")
+    if quads_split:
+        said += (f", and its {len(quads)} quadrilateral(s) into four each (through the edge midpoints), so that "
+                 f"the cells beside the triangles share their nodes")
+    elif len(quads):
+        said += f"; its {len(quads)} quadrilateral(s) are kept"
+    try:
+        mesh = QuadMesh(split_nodes, cells)
+    except MeshError as exc:  # the pieces of counter-clockwise convex cells are convex: cells that overlap
+        raise MeshError(f"mesh file {path}: its cells overlap or do not share their edges (splitting its triangles "
+                        f"into quadrilaterals gives: {exc})") from None
+    said += f": {mesh.n_cells} cells, {mesh.n_nodes} nodes, mean element size {mesh.h:.3g} mm"
+    return QuadMesh(mesh.nodes, mesh.cells, notes=(said,))
