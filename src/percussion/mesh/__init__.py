@@ -1,7 +1,8 @@
 """Meshes (stage 2 of the data flow: scenario -> **mesh** -> operators).
 
 One module per job: :mod:`.quad` (the checked quadrilateral mesh :class:`QuadMesh`,
-structured rectangles, mesh files), :mod:`.gmsh` (the annulus meshed with gmsh),
+structured rectangles, mesh files), :mod:`.triangles` (the triangles of a mesh file split
+into quadrilaterals), :mod:`.gmsh` (the annulus meshed with gmsh),
 :mod:`.build` (a scenario's mesh and its rigid velocity before at the nodes) and
 :mod:`.boundary` (the boundary nodes that the scenario's obstacles, clamps and
 percussions touch, and the check that they touch the body at all).

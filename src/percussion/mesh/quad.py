@@ -1,7 +1,8 @@
 """Quadrilateral meshes: one job, to hold a checked Q1 mesh and make or read one.
 
 Holds :class:`QuadMesh`, :class:`MeshError`, :func:`rectangle` (structured),
-:func:`from_arrays` and :func:`read` (any file meshio reads).
+:func:`from_arrays` and :func:`read` (any file meshio reads; its triangles split into
+quadrilaterals by :mod:`.triangles`).
 
 A :class:`QuadMesh` is a set of nodes and counter-clockwise quadrilateral cells. It is
 checked on construction: every cell must have a positive Jacobian determinant at its

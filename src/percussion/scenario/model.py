@@ -40,7 +40,8 @@ class ScenarioError(ValueError):
 class Geometry:
     """The body: ``kind = "rectangle"`` (``length × height``, lower-left corner ``origin``),
     ``"annulus"`` (ring of radii ``inner_radius < outer_radius`` about ``center``, meshed
-    with gmsh) or ``"mesh"`` (a quadrilateral mesh ``file``)."""
+    with gmsh) or ``"mesh"`` (a mesh ``file`` of quadrilaterals and/or triangles, the
+    triangles split into quadrilaterals: :func:`percussion.mesh.read`)."""
 
     kind: str = "rectangle"
     length: float | None = None
