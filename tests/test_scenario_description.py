@@ -9,6 +9,8 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_every_builtin_says_what_it_is, test_the_listing_is_one_line_each;
 - ``scenario.toml_io.to_toml``: the description left out: test_the_description_round_trips;
   ``to_dict`` with the description: test_the_description_is_not_a_parameter;
+- ``scenario.model.Scenario``: ``description`` compared (``compare=False`` dropped):
+  test_the_description_is_not_a_parameter;
 - ``cli`` ``scenarios``: the names only: test_the_listing_is_one_line_each.
 """
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .triangles import DEGENERATE, quadrangulate, signed_areas
+from .triangles import quadrangulate, signed_areas
 
 __all__ = ["MeshError", "QuadMesh", "rectangle", "from_arrays", "read"]
 
@@ -39,6 +39,7 @@ class MeshError(ValueError):
 
 DUPLICATE_TOL = 1e-9  # two nodes closer than this × the mesh diameter are the same node
 PLANE_TOL = 1e-6  # z coordinates of a mesh file may vary by this × its diameter
+DEGENERATE = 1e-12  # a triangle of a mesh file with |area| below this × (its diameter)² is degenerate
 
 
 @dataclass(frozen=True, eq=False)

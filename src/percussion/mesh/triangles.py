@@ -26,8 +26,6 @@ import numpy as np
 
 __all__ = ["quadrangulate", "signed_areas"]
 
-DEGENERATE = 1e-12  # a triangle with |area| below this × (mesh diameter)² is degenerate
-
 
 def signed_areas(nodes: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Shoelace areas of polygons ``cells (m, k)`` of ``nodes``: > 0 counter-clockwise."""
