@@ -52,3 +52,10 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+# every page in the nav, every link and anchor resolved: anything else is a warning,
+# and --strict makes it an error
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn

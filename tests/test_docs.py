@@ -4,12 +4,10 @@ so a broken link between the guides, a page missing from ``nav``, a ``::: module
 does not import or a docstring mkdocstrings cannot parse fails the suite.
 
 Mutations seen to fail: a link in docs/solver.md to a page that does not exist
-(``performance.md`` → ``performanc.md``: "not found among documentation files", strict
-aborts); ``::: percussion.api`` → ``::: percussion.apii`` (the module cannot be
-collected); docs/api/api.md left out of ``nav`` (strict: "not included in the nav" is
-an INFO, caught by the assertion that the page's ``percussion.api.solve`` entry is
-built); ``show_if_no_docstring`` and the ``filters`` removed do not fail it (they change
-what is shown, not whether it builds).
+(``performance.md`` → ``performanc.md``); a link to an anchor that does not exist
+(``solver.md#which-start-win``); ``::: percussion.api`` → ``::: percussion.apii`` (the
+module cannot be collected); docs/api/api.md left out of ``nav`` (``validation:
+omitted_files: warn`` in mkdocs.yml makes it a warning, strict an error).
 """
 
 from __future__ import annotations
