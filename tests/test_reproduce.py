@@ -268,7 +268,10 @@ def test_claims_table_verdicts_from_fixture_summaries():
     assert table["heavy_intact_below_1"]["printed"]["verdict"] == "not run"
     five = table["heavy_1.5625_five_pieces"]
     assert (five["printed"]["verdict"], five["calibrated"]["verdict"]) == ("differs", "agrees")
-    assert five["printed"]["reason"].startswith("With the printed λs = 100") and five["calibrated"]["reason"] == ""
+    # the note is computed from the results: the printed bar is whole at both speeds of the plan
+    assert five["printed"]["notes"] == ["heavy onset"] and five["printed"]["reason"] == (
+        "With the printed parameters the heavy bar is not fractured at any speed run (1.5625, 3.125 m/s)")
+    assert five["calibrated"]["reason"] == "" and five["calibrated"]["notes"] == []
     assert table["heavy_1.5625_central_stops"]["calibrated"]["verdict"] == "agrees"
     # the calibrated 3.125 m/s case failed: it scores 0
     assert table["heavy_3.125_seven_pieces"]["calibrated"]["verdict"] == "differs"
@@ -324,8 +327,8 @@ def test_html_is_self_contained_and_embeds_the_pictures(tmp_path):
     page = to_html(doc)
     srcs = re.findall(r'\bsrc="([^"]*)"', page)
     assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
-    assert all(h.startswith(("https://", "http://", "#")) for h in re.findall(r'\bhref="([^"]*)"', page))
-    assert "../calibration.md" in page and 'href="../calibration.md"' not in page
+    assert re.findall(r'\bhref="([^"]*)"', page) == ["../calibration.md", "https://example.org", "#x"]
+    assert '<a href="../calibration.md">the calibration</a>' in page
     assert "<code>a&lt;b</code>" in page and "<strong>c &amp; d</strong>" in page
     md = to_markdown(doc, tmp_path)
     assert "![a picture](img/a.png)" in md and "| 1 \\| 2 | x |" in md
@@ -356,12 +359,14 @@ def test_small_reproduction_end_to_end_and_again(tmp_path):
     t = r.results.timing
     assert t["ran"] == 10 and t["kept"] == 0  # 2 speeds x 2 sets, 2 sizes x 2 sets, the ring, the slab
     md, page = (out / "report.md").read_text(), (out / "report.html").read_text()
-    assert "## 6. Every claim of SPEC §5" in md and "6. Every claim of SPEC §5" in page
+    assert "## 6. Every claim of the paper" in md and "6. Every claim of the paper" in page
     for f in r.files["figures"]:
         assert f.is_file() and f.stat().st_size < 200_000
         assert f"]({f.relative_to(out).as_posix()})" in md
     assert page.count('src="data:image/png;base64,') == len(r.files["figures"]) >= 8
-    assert not re.findall(r'\b(?:src|href)="(?!data:|https?://|#)', page)
+    assert not re.findall(r'\bsrc="(?!data:)', page)
+    for href in re.findall(r'\bhref="(?!https?://|#)([^"#]*)', page):  # links to the docs: they resolve
+        assert (out / href).resolve().is_file(), href
     claims = json.loads((out / "claims.json").read_text())["claims"]
     assert len(claims) == 22 and claims == r.claims
     assert {"heavy_1.5625_five_pieces", "slab_minor_and_major"} <= {c["key"] for c in claims}

@@ -1,5 +1,6 @@
-"""Every claim of SPEC §5 as a row: what the paper says, the rule that decides it, what
-the product gives with the printed and with the calibrated parameters, agree / differ.
+"""Every claim of the paper (``docs/paper-claims.md``) as a row: what the paper says, the
+rule that decides it, what the product gives with the printed and with the calibrated
+parameters, agree / differ, and why where it does not agree.
 
 The falling-bar claims that :mod:`percussion.studies.claims` scores use its rules as they
 are (one term in ``[0, 1]``). The others get a rule here, on ``summary.json`` values (and
@@ -40,7 +41,10 @@ for the horizontal-velocity lines on ``lines.csv`` and ``result.vtu``):
 
 A term ≥ :data:`~percussion.studies.claims.MET` **agrees**, ≥ 0.5 agrees **partly**,
 below **differs**; a claim whose cases were not planned is **not run**; a failed case
-scores 0.
+scores 0. A claim that does not agree names the **notes** (:data:`NOTES`) that bear on
+it; each note's text is computed from the same results (the speeds at which a bar
+breaks, the contact term's weight from the cases' parameters, the damage lengths, how
+many claims a set meets together), so no measured fact is written here by hand.
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ import numpy as np
 from .. import claims as paper
 from .results import Case, Results
 
-__all__ = ["ClaimRow", "Verdict", "ROWS", "evaluate", "line_verdict", "read_lines", "verdict_word",
+__all__ = ["ClaimRow", "Verdict", "ROWS", "NOTES", "evaluate", "note_texts", "contact_to_mass", "line_verdict", "read_lines", "verdict_word",
            "FLAT_STEP", "LINE_JUMP", "FLAT_FRACTION", "OPENING", "RIGID_RESIDUAL"]
 
 FLAT_STEP = 1e-3    # × U-: a step of U+_x between two line samples this small is rigid
@@ -91,15 +95,16 @@ def verdict_word(term: float | None) -> str:
 class ClaimRow:
     """One claim: ``key``, ``subject`` (heavy bar, light bar, ring, slab), the paper's
     words, the rule, ``needs`` ((bar, U-) cases; () for the ring, slab and objectivity),
-    ``decide(results, parameters) -> Verdict``, the known reasons where it differs (by
-    parameter set), and ``sets``: the parameter sets it applies to."""
+    ``decide(results, parameters) -> Verdict``, ``notes``: per parameter set the keys of
+    :data:`NOTES` that explain a verdict other than agrees, and ``sets``: the parameter
+    sets it applies to."""
 
     key: str
     subject: str
     paper: str
     rule: str
     decide: Callable[[Results, str], Verdict]
-    reasons: dict
+    notes: dict
     sets: tuple = ("printed", "calibrated")
 
 
@@ -446,16 +451,154 @@ def _single(which: str, term: Callable[[dict], float]):
     return decide
 
 
+# ------------------------------------------------------------------ the notes
+
+# A claim that does not agree gets the notes that bear on it: each a sentence computed from
+# the same results (the speeds at which the bar breaks, the contact's scaling from the
+# cases' parameters, how many claims the calibrated set meets together), never a copied
+# measurement. The report writes each note once, under the claims table.
+
+def _bar_cases(results: Results, parameters: str, bar: str) -> list[tuple[float, dict]]:
+    """``[(U- m/s, summary)]`` of one bar and parameter set, slowest first, failed cases left out."""
+    return sorted((u, c.summary) for (p, b, u), c in results.bars.items()
+                  if p == parameters and b == bar and c.summary is not None)
+
+
+def _speeds(vs) -> str:
+    return ", ".join(f"{v:g}" for v in vs)
+
+
+def contact_to_mass(s: dict) -> float | None:
+    """``Σ λs·l / (ρ·A)``: the contact term's weight over the body's mass (per mm of depth),
+    ``l`` each obstacle's segment length, ``A`` the rectangle's area; None when the case has
+    no rectangle or no ``lambda_s``."""
+    p = s.get("parameters") or {}
+    g, m = p.get("geometry") or {}, p.get("material") or {}
+    if g.get("kind") != "rectangle" or not m.get("rho"):
+        return None
+    weight = 0.0
+    for o in p.get("obstacles") or []:
+        if o.get("lambda_s") is None:
+            return None
+        (x0, y0), (x1, y1) = o["segment"]
+        weight += float(o["lambda_s"]) * math.hypot(x1 - x0, y1 - y0)
+    return weight / (float(m["rho"]) * float(g["length"]) * float(g["height"]))
+
+
+def _onset(results: Results, parameters: str, bar: str) -> str:
+    cases = _bar_cases(results, parameters, bar)
+    if not cases:
+        return ""
+    regime = lambda s: (s.get("regime") or {}).get("regime", "?")  # noqa: E731
+    intact = [v for v, s in cases if regime(s) == "not fractured" and _pieces(s) <= 1]
+    broken = [(v, s) for v, s in cases if v not in intact]
+    who = f"with the {parameters} parameters the {bar} bar"
+    if not broken:
+        text = f"{who} is not fractured at any speed run ({_speeds(intact)} m/s)"
+    elif not intact:
+        v, s0 = broken[0]
+        text = f"{who} is fractured at every speed run, already at {v:g} m/s ({_n(s0)} piece(s), {regime(s0)})"
+    elif max(intact) < broken[0][0]:
+        v, s0 = broken[0]
+        text = (f"{who} is not fractured at {_speeds(intact)} m/s and first fractures at {v:g} m/s "
+                f"({_n(s0)} piece(s), {regime(s0)})")
+    else:
+        text = f"{who} is not fractured at {_speeds(intact)} m/s and fractured at {_speeds(v for v, _ in broken)} m/s"
+    ratio = contact_to_mass(cases[0][1])
+    if ratio is not None and parameters == "printed":
+        text += (f"; its contact term λs·l is {ratio:,.0f} times its mass ρA, so the contact points rebound almost "
+                 "elastically and a whole rebound costs less in J than a crack through the bar "
+                 "([paper-claims.md](../paper-claims.md#what-the-printed-parameters-give))")
+    return text[0].upper() + text[1:]
+
+
+def _stopped(results: Results, parameters: str) -> str:
+    case = results.bar(parameters, "heavy", 1.5625)
+    s = None if case is None else case.summary
+    if s is None:
+        return ""
+    p = s.get("parameters") or {}
+    m, obstacles = p.get("material") or {}, p.get("obstacles") or []
+    if not obstacles or obstacles[paper._central(s)].get("lambda_s") is None or not m.get("mu"):
+        return ""
+    o = obstacles[paper._central(s)]
+    (x0, y0), (x1, y1) = o["segment"]
+    push = float(o["lambda_s"]) * float(s.get("impact_speed") or 0.0) * math.hypot(x1 - x0, y1 - y0)
+    carry = float(m["mu"]) * 2.0 * float((p.get("geometry") or {}).get("height", 0.0))
+    return (f"A piece stopped on the central support would need its contact percussion λs·U-·l = {push:.2g} carried by "
+            f"a crack that carries about μ(1 + β-)h = {carry:.2g}" + (": with these parameters it is not a stationary "
+                                                                     "point" if push > 10 * carry else ""))
+
+
+def _fragmentation(results: Results, parameters: str) -> str:
+    cases = _bar_cases(results, parameters, "heavy")
+    if not cases:
+        return ""
+    diffuse = [v for v, s in cases if paper._diffuse_coverage(s) > 0]
+    cut = [v for v, s in cases if v >= 25.0 and _pieces(s) > 1]
+    if not diffuse:
+        text = f"With the {parameters} parameters the damage over the supports stays in bands at every speed run"
+    else:
+        text = (f"With the {parameters} parameters the damage over the supports is diffuse (fragmented) at "
+                f"{_speeds(diffuse)} m/s and in bands at the other speeds")
+    if cut:
+        text += f"; at {_speeds(cut)} m/s the bar is also cut between the supports"
+    return text
+
+
+def _tradeoff(results: Results, parameters: str, table: list[dict] | None = None) -> str:
+    rows = [e for e in table or [] if e["key"] in paper.CLAIMS and e[parameters]["verdict"] != "not run"]
+    if not rows:
+        return ""
+    met = sum(e[parameters]["verdict"] == "agrees" for e in rows)
+    return (f"The {parameters} set meets {met} of the {len(rows)} falling-bar claims of the calibration's score that "
+            "this plan runs, together: the calibration trades one claim against another "
+            "([calibration.md](../calibration.md))")
+
+
+def _mesh(results: Results, parameters: str) -> str:
+    study = results.objectivity
+    rows = [r for r in (getattr(study, "rows", None) or []) if r.get("study") == "bar"
+            and r.get("parameters") == parameters and r.get("length_k_over_w") is not None]
+    if not rows:
+        return ""
+    lw, lc, hs = rows[0]["length_k_over_w"], rows[0]["length_k_over_c"], sorted(r["h"] for r in rows)
+    longest = max(lw, lc)
+    if longest >= min(hs):
+        return (f"The damage length of the {parameters} set, sqrt(k/w) = {lw:.2g} mm and sqrt(k/c) = {lc:.2g} mm, "
+                f"reaches the element size h̄ = {_speeds(hs)} mm: the gradient term can hold a band wider than an "
+                "element ([mesh_objectivity.md](../mesh_objectivity.md))")
+    how = "far below" if longest < 0.1 * min(hs) else "below"
+    return (f"The damage length of the {parameters} set, sqrt(k/w) = {lw:.2g} mm and sqrt(k/c) = {lc:.2g} mm, is {how} "
+            f"h̄ = {_speeds(hs)} mm: the bands are as narrow as the mesh allows and follow it "
+            "([mesh_objectivity.md](../mesh_objectivity.md))")
+
+
+# Notes that state the scenario's choices, not a result
+_CHOICES = {
+    "ring": "The ring's radii, speed and contact arc are this package's choices (the paper gives none)",
+    "slab": "The slab's span, loaded width and impulse are this package's choices (the paper gives none)",
+}
+
+#: note key -> ``(results, parameters, table) -> text`` ('' when the results hold nothing to say)
+NOTES: dict[str, Callable[..., str]] = {
+    "heavy onset": lambda r, p, t: _onset(r, p, "heavy"),
+    "light onset": lambda r, p, t: _onset(r, p, "light"),
+    "stopped piece": lambda r, p, t: _stopped(r, p),
+    "fragmentation": lambda r, p, t: _fragmentation(r, p),
+    "trade-off": _tradeoff,
+    "mesh": lambda r, p, t: _mesh(r, p),
+    "ring choices": lambda r, p, t: _CHOICES["ring"],
+    "slab choices": lambda r, p, t: _CHOICES["slab"],
+}
+
 # ------------------------------------------------------------------ the rows
 
-_ONSET = ("With the printed λs = 100 the contact points rebound almost elastically (λs·A is 2,000 times the bar's "
-          "mass) and a whole rebound costs about 2mV² in J against μVh for a through-crack: the heavy bar breaks only "
-          "from 3–6 m/s (SPEC §5)")
-_CAL = "The calibration trades this claim against others: no trial met more than 8 of 13 (docs/calibration.md)"
-_MESH = ("sqrt(k/w) and sqrt(k/c) are far below every element size: the bands are one or two elements wide and "
-         "follow h̄ (docs/mesh_objectivity.md)")
-_LIGHT = ("λs·A is 20,000 times the light bar's mass: it rebounds whole, and a crack costs more than the rebound up "
-          "to high speeds (SPEC §5)")
+_ONSET = {"printed": ("heavy onset",), "calibrated": ("heavy onset", "trade-off")}
+_CAL = {"printed": ("heavy onset",), "calibrated": ("trade-off",)}
+_FRAG = {"printed": ("fragmentation",), "calibrated": ("fragmentation", "trade-off")}
+_MESH = {"printed": ("mesh",), "calibrated": ("mesh",)}
+_LIGHT = {"printed": ("light onset",), "calibrated": ("light onset", "trade-off")}
 
 H = "heavy bar"
 L = "light bar"
@@ -468,59 +611,54 @@ def _c(name):
 ROWS: list[ClaimRow] = [
     ClaimRow("heavy_intact_below_1", H, "No fracture below 1 m/s.", _c("heavy_intact_below_1"),
              _from_claims("heavy_intact_below_1", [("heavy", 0.5), ("heavy", 1.0)]),
-             {"printed": "", "calibrated": "The calibrated set already breaks the bar at 1 m/s (4 pieces); " + _CAL}),
+             _ONSET),
     ClaimRow("heavy_well_defined_fractures", H, "Well-defined fractures for 1.5625 ≤ U- ≤ 3.125 m/s.",
              "per case [≥ 2 pieces, debris not counted, and regime fractured]; mean of the two",
              _per_case([("heavy", 1.5625), ("heavy", 3.125)], well_defined_fractures,
                        lambda c, v: _case_text(c.summary, v)),
-             {"printed": _ONSET, "calibrated": _CAL}),
+             _CAL),
     ClaimRow("heavy_1.5625_five_pieces", H, "At 1.5625 m/s the bar breaks into five pieces.",
              _c("heavy_1.5625_five_pieces"), _from_claims("heavy_1.5625_five_pieces", [("heavy", 1.5625)]),
-             {"printed": _ONSET, "calibrated": "4 pieces, not 5, with the calibrated set; " + _CAL}),
+             _CAL),
     ClaimRow("heavy_1.5625_no_bounce", H, "… which do not bounce.", _c("heavy_1.5625_no_bounce"),
              _from_claims("heavy_1.5625_no_bounce", [("heavy", 1.5625)], _motions),
-             {"printed": _ONSET + "; the whole bar rebounds at ≈ +U-", "calibrated": _CAL}),
+             _CAL),
     ClaimRow("heavy_1.5625_central_stops", H, "The central piece stops on the central support.",
              _c("heavy_1.5625_central_stops"), _from_claims("heavy_1.5625_central_stops", [("heavy", 1.5625)], _central),
-             {"printed": "With λs = 100 a piece stopped on a support is not even a stationary point: its contact "
-                         "percussion λs V l ≈ 2.5e7 against the μ(1+β)h ≈ 2e5 a crack can carry (SPEC §5)",
-              "calibrated": "The material over the central support is broken: no piece stops on it; " + _CAL}),
+             {"printed": ("heavy onset", "stopped piece"), "calibrated": ("stopped piece", "trade-off")}),
     ClaimRow("heavy_1.5625_others_rotate", H, "The other pieces rotate.", _c("heavy_1.5625_others_rotate"),
              _from_claims("heavy_1.5625_others_rotate", [("heavy", 1.5625)], _motions),
-             {"printed": _ONSET + "; one piece: nothing rotates", "calibrated": _CAL}),
+             _CAL),
     ClaimRow("heavy_3.125_seven_pieces", H, "At 3.125 m/s seven pieces.", _c("heavy_3.125_seven_pieces"),
              _from_claims("heavy_3.125_seven_pieces", [("heavy", 3.125)]),
-             {"printed": _ONSET, "calibrated": _CAL}),
+             _CAL),
     ClaimRow("heavy_6.25_12.5_fractures_and_fragmented", H,
              "At 6.25–12.5 m/s fractures coexist with fragmented (powder) zones above the supports.",
              _c("heavy_6.25_12.5_fractures_and_fragmented"),
              _from_claims("heavy_6.25_12.5_fractures_and_fragmented", [("heavy", 6.25), ("heavy", 12.5)],
                           lambda r, p: _diffuse(r, p, (6.25, 12.5))),
-             {"printed": "The printed bar breaks at 6.25–12.5 m/s in bands; the damage over the supports stays in bands "
-                         "(diffuse only from 25 m/s)", "calibrated": _CAL}),
+             _FRAG),
     ClaimRow("heavy_25_50_only_fragmentation", H,
              "At 25–50 m/s only fragmentation above the supports (no well-defined fractures).",
              _c("heavy_25_50_only_fragmentation"),
              _from_claims("heavy_25_50_only_fragmentation", [("heavy", 25.0), ("heavy", 50.0)],
                           lambda r, p: _diffuse(r, p, (25.0, 50.0))),
-             {"printed": "Besides the fragmentation over the supports the bar is still cut between them (bands at "
-                         "mid-span)", "calibrated": "Besides the fragmentation the bar is also cut between the supports; "
-                         + _CAL}),
+             _FRAG),
     ClaimRow("heavy_25_50_zones_stable", H,
              "The fragmented zones barely change from 25 to 50 m/s although the energy is four times larger.",
              _c("heavy_25_50_zones_stable"),
              _from_claims("heavy_25_50_zones_stable", [("heavy", 25.0), ("heavy", 50.0)],
                           lambda r, p: _diffuse(r, p, (25.0, 50.0))),
-             {"printed": "The diffuse area over the supports grows with the speed", "calibrated": _CAL}),
+             _FRAG),
     ClaimRow("heavy_compression_larger", H, "Fractures in compression are larger than those in traction.",
              "through bands: compression = mode closed (div U+ < 0.01 U-/h̄), traction = mode opening; per case "
              "[mean area of the compression bands > that of the traction bands] (0 without both); heavy 1.5625 and "
              "3.125 m/s, mean", _per_case([("heavy", 1.5625), ("heavy", 3.125)], compression_larger, _modes_text),
-             {"printed": _ONSET + ": no bands at these speeds", "calibrated": ""}),
+             _CAL),
     ClaimRow("heavy_mesh_objective", H, "The damage field is mesh-objective over h̄, h̄/2, h̄/4 at 5 m/s.",
              "mean of [same pieces on every mesh], [damaged area within 25 % of the largest], [mean |β+ − β+(finest)| on "
              "the common 400 × 20 grid ≤ 0.02 on every coarser mesh]; the sizes run", mesh_objective,
-             {"printed": _MESH, "calibrated": _MESH}),
+             _MESH),
     ClaimRow("heavy_lines_jump", H,
              "The horizontal velocity along two horizontal lines jumps at the fractures and is piecewise rigid elsewhere "
              "(Fig. 4).",
@@ -529,67 +667,79 @@ ROWS: list[ClaimRow] = [
              f"1 with ≥ 1 jump, all at fractures, ≥ {100 * FLAT_FRACTION:.0f} % of it rigid; heavy 1.5625 and 3.125 m/s, "
              "mean over lines and cases",
              _per_case([("heavy", 1.5625), ("heavy", 3.125)], lines_jump_at_fractures, _lines_text),
-             {"printed": _ONSET + ": one rigid piece, no jump", "calibrated": ""}),
+             _CAL),
     ClaimRow("heavy_light_opening_div", f"{H}, {L}", "Opening fractures show as high div U+ (Figs. 5, 7, 10, 12).",
              f"per case [a through band with mean div U+ ≥ {OPENING:g} U-/h̄] × (0.5 + 0.5 [every piece rigid: fit "
              f"residual ≤ {RIGID_RESIDUAL:g}, so div U+ ≈ 0 elsewhere]); heavy 1.5625, 3.125, light 6.25, 12.5 m/s, mean",
              _per_case([("heavy", 1.5625), ("heavy", 3.125), ("light", 6.25), ("light", 12.5)], opening_is_high_div,
                        _div_text),
-             {"printed": _ONSET + "; " + _LIGHT, "calibrated": ""}),
+             {"printed": ("heavy onset", "light onset"), "calibrated": ("trade-off",)}),
     ClaimRow("light_rebounds", L, "The pieces rebound on the supports.", _c("light_rebounds"),
              _from_claims("light_rebounds", [("light", v) for v in paper.LIGHT_VELOCITIES], _light_rebound),
-             {"printed": "", "calibrated": ""}),
+             _LIGHT),
     ClaimRow("light_central_crack", L, "The central crack is caused by the rebound of the central part.",
              "per case [≥ 2 pieces and a piece touching only the central support rebounds]; light 6.25 and 12.5 m/s, "
              "mean; that the rebound causes the crack is judged from the pictures",
              _per_case([("light", 6.25), ("light", 12.5)], light_central_rebound, _central_text),
-             {"printed": _LIGHT, "calibrated": ""}),
+             _LIGHT),
     ClaimRow("light_6.25_four_pieces", L, "At 6.25 m/s the light bar breaks into four pieces.",
              _c("light_6.25_four_pieces"), _from_claims("light_6.25_four_pieces", [("light", 6.25)]),
-             {"printed": _LIGHT, "calibrated": ""}),
+             _LIGHT),
     ClaimRow("light_12.5_four_pieces", L, "At 12.5 m/s the light bar breaks into four pieces.",
              _c("light_12.5_four_pieces"), _from_claims("light_12.5_four_pieces", [("light", 12.5)]),
-             {"printed": _LIGHT, "calibrated": "5 pieces on 200 × 10 (4 on 100 × 5); " + _CAL}),
+             _LIGHT),
     ClaimRow("light_more_parts_at_high_velocity", L,
              "At high velocity the light bar breaks into several parts where the heavy one is cut in two.",
              _c("light_more_parts_at_high_velocity"),
              _from_claims("light_more_parts_at_high_velocity", [(b, v) for v in (25.0, 50.0) for b in ("light", "heavy")],
                           _heavy_vs_light),
-             {"printed": _LIGHT + "; the printed heavy bar is in 7 pieces there", "calibrated": ""}),
+             _LIGHT),
     ClaimRow("ring_fragmented_above_contact", "ring",
              "A fragmented zone above the contact through the whole thickness of the ring.",
              "a diffuse zone that runs through (meets the boundary along ≥ 2 stretches) with its centroid within 30° of "
              "the downward vertical through the centre; its reaching the inner circle is judged from the picture",
              _single("ring", ring_fragmented_above_contact),
-             {"printed": "The ring's radii, speed and contact arc are this package's choices (the paper gives none)"},
-             sets=("printed",)),
+             {"printed": ("ring choices",)}, sets=("printed",)),
     ClaimRow("ring_vertical_fracture_top", "ring", "A well-defined vertical fracture at the top, opposite the contact.",
              "a band zone that runs through with its centroid above the centre, within 20° of the upward vertical",
              _single("ring", ring_vertical_fracture_top),
-             {"printed": "The ring's radii, speed and contact arc are this package's choices (the paper gives none)"},
-             sets=("printed",)),
+             {"printed": ("ring choices",)}, sets=("printed",)),
     ClaimRow("slab_minor_and_major", "slab", "Minor and major cracks, as in the drop-hammer tests.",
              "0.5 [the largest band runs through: major] + 0.5 [another band at most half as large: minor]; the "
              "likeness to the tests is judged from the picture", _single("slab", slab_minor_and_major),
-             {"printed": "The slab's span, loaded width and impulse are this package's choices (the paper gives none)"},
-             sets=("printed",)),
+             {"printed": ("slab choices",)}, sets=("printed",)),
 ]
 
 
 def evaluate(results: Results, rows: Sequence[ClaimRow] = ROWS) -> list[dict]:
     """One dict per row: ``key``, ``subject``, ``paper``, ``rule``, and per parameter set
-    (``printed``, ``calibrated``) ``term``, ``observed``, ``verdict`` and ``reason`` (the
-    known reason when it does not agree; '' otherwise)."""
+    (``printed``, ``calibrated``) ``term``, ``observed``, ``verdict``, ``notes`` (the keys
+    of :data:`NOTES` that bear on a claim that does not agree; [] when it agrees or was
+    not run) and ``reason`` (those notes' texts, computed from ``results``, joined)."""
     table = []
     for row in rows:
         entry = {"key": row.key, "subject": row.subject, "paper": row.paper, "rule": row.rule}
         for parameters in ("printed", "calibrated"):
             if parameters not in row.sets:
                 entry[parameters] = {"term": None, "observed": "no calibrated set for this scenario",
-                                     "verdict": "—", "reason": ""}
+                                     "verdict": "—", "notes": [], "reason": ""}
                 continue
             v = row.decide(results, parameters)
-            entry[parameters] = {"term": v.term, "observed": v.observed, "verdict": v.word,
-                                 "reason": row.reasons.get(parameters, "") if v.word in ("differs", "partly") else ""}
+            notes = list(row.notes.get(parameters, ())) if v.word in ("differs", "partly") else []
+            entry[parameters] = {"term": v.term, "observed": v.observed, "verdict": v.word, "notes": notes}
         table.append(entry)
+    texts = note_texts(results, table)
+    for entry in table:
+        for parameters in ("printed", "calibrated"):
+            e = entry[parameters]
+            e["notes"] = [k for k in e["notes"] if texts.get((parameters, k))]
+            e["reason"] = "; ".join(texts[(parameters, k)] for k in e["notes"])
     return table
+
+
+def note_texts(results: Results, table: list[dict]) -> dict[tuple[str, str], str]:
+    """``{(parameters, note key): text}`` of every note the table's rows name, computed
+    from ``results`` (and, for the trade-off, from the table's verdicts); a note with
+    nothing to say is ''."""
+    wanted = {(p, k) for e in table for p in ("printed", "calibrated") for k in e[p].get("notes", [])}
+    return {(p, k): NOTES[k](results, p, table) for p, k in sorted(wanted)}

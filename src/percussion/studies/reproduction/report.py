@@ -9,20 +9,22 @@ as in a fixture, gets none) and returns the document; its tables come from the c
 from __future__ import annotations
 
 import math
-
+import os
+import re
 from collections import Counter
 from pathlib import Path
 
+from .. import claims as paper
 from ..claims import MET
-from .claims_table import evaluate
-from .document import Bullets, Document, Figure, Heading, Paragraph, Table
+from .claims_table import _onset, evaluate, note_texts
+from .document import Bullets, Document, Figure, Heading, Note, Paragraph, Table
 from .figures import damage_columns, small_copy
 from .results import Results
 
-__all__ = ["build", "bar_table", "motion_summary", "claims_counts", "FIELD_FIGURES", "CALIBRATION"]
+__all__ = ["build", "bar_table", "motion_summary", "claims_counts", "coarse_plan", "docs_link", "FIELD_FIGURES"]
 
-# The calibration study's published numbers (docs/calibration.md).
-CALIBRATION = {"score_printed": 0.302, "score_calibrated": 0.830, "met_printed": 2, "met_calibrated": 8, "terms": 13}
+# The meshes of the paper: the bars at h̄ = 20 mm, the ring's and the slab's scenarios' own sizes
+PAPER_BAR_SIZE = 20.0
 
 # The cases of the paper's Figs. 3-7 and 9-12: (figure, bar, U- m/s, picture file, what)
 FIELD_FIGURES = [
@@ -100,37 +102,106 @@ def _copy(results: Results, case, name: str, folder: Path, target: str) -> Path 
     return small_copy(Path(case.folder) / name, folder / "img" / target)
 
 
-def _intro(doc: Document, results: Results, table: list[dict]) -> None:
+def docs_link(folder: Path, name: str) -> str:
+    """The path from the report's ``folder`` to ``docs/<name>`` of the repository this
+    package runs from (a source checkout or an editable install), relative, with ``/``;
+    ``../<name>`` (the report in ``docs/reproduction/``) where no such folder is found."""
+    docs = Path(__file__).resolve().parents[4] / "docs"
+    if (docs / name).is_file():
+        return Path(os.path.relpath(docs / name, Path(folder).resolve())).as_posix()
+    return f"../{name}"
+
+
+_REPO_LINK = re.compile(r"\]\(\.\./([\w\-]+\.md)")
+
+
+def _relink(text: str, folder: Path) -> str:
+    """``text`` with its links ``](../<page>.md`` to the docs pointed from ``folder`` (:func:`docs_link`)."""
+    return _REPO_LINK.sub(lambda m: "](" + docs_link(folder, m.group(1)), text)
+
+
+def coarse_plan(plan) -> bool:
+    """Whether ``plan`` runs the bars, the ring or the slab on meshes coarser than the
+    paper's (as ``--quick`` does)."""
+    return (plan.bar_size > PAPER_BAR_SIZE or (plan.ring and plan.ring_size is not None)
+            or (plan.slab and plan.slab_size is not None))
+
+
+def _material(results: Results, parameters: str) -> dict | None:
+    for (p, b, _), c in sorted(results.bars.items(), key=lambda kv: kv[0][2]):
+        if p == parameters and b == "heavy" and c.summary is not None:
+            return (c.summary.get("parameters") or {}).get("material")
+    return None
+
+
+def _ratios(results: Results) -> str:
+    """How far the calibrated material is from the printed one, from the cases' parameters."""
+    pr, ca = _material(results, "printed"), _material(results, "calibrated")
+    if not pr or not ca or not all(pr.get(k) and ca.get(k) for k in ("rho", "mu", "c")):
+        return ""
+    f = lambda x: f"{x:,.0f}" if x >= 10 else f"{x:.2g}"  # noqa: E731
+    ratio = lambda k: ca[k] / pr[k]  # noqa: E731
+    parts = [f"{f(ratio('rho'))} times the printed density", f"μ {f(ratio('mu'))} times the printed",
+             f"c {f(1 / ratio('c'))} times smaller" if ratio("c") < 1 else f"c {f(ratio('c'))} times the printed"]
+    return "It is a set that reproduces more of the sequence, not the paper's values: " + ", ".join(parts) + "."
+
+
+def _scores(results: Results) -> str:
+    """The calibration's score (:func:`percussion.studies.claims.score`) of both sets on
+    this run's bars, when the plan holds every case it needs."""
+    need = [("heavy", v) for v in paper.HEAVY_VELOCITIES] + [("light", v) for v in paper.LIGHT_VELOCITIES]
+    if not all(results.bar(p, b, v) is not None for p in ("printed", "calibrated") for b, v in need):
+        return ""
+    sc = {p: paper.score(results.summaries(p)) for p in ("printed", "calibrated")}
+    n = len(paper.CLAIMS)
+    return (f"On these cases the calibration's score is {sc['calibrated'].value:.3f} with "
+            f"{len(sc['calibrated'].met)} of {n} falling-bar claims met, against {sc['printed'].value:.3f} and "
+            f"{len(sc['printed'].met)} of {n} for the printed set")
+
+
+def _counts_text(counts: Counter) -> str:
+    return (f"**{counts['agrees']} agree**, {counts['partly']} partly, {counts['differs']} differ"
+            + (f", {counts['not run']} not run" if counts["not run"] else ""))
+
+
+def _intro(doc: Document, results: Results, table: list[dict], folder: Path) -> None:
     counts = claims_counts(table)
     n = len(table)
-    t = results.timing
-    c = CALIBRATION
+    calibration, claims_page = docs_link(folder, "calibration.md"), docs_link(folder, "paper-claims.md")
+    if coarse_plan(results.plan):
+        doc.add(Note(f"**Coarse meshes.** This report's plan ({results.plan.name}) runs the cases on meshes coarser "
+                     "than the paper's. The fractures are bands as wide as an element, so the pieces, and the verdicts "
+                     "of several claims, may differ from those of the full report (`percussion reproduce`, the "
+                     f"paper's meshes; [docs/reproduction.md]({docs_link(folder, 'reproduction.md')})). Judge the "
+                     "paper by the full report."))
     doc.add(Paragraph(
         "Does the Freddi–Frémond theory, as this package implements it, predict what the paper shows? This page is "
-        "written by `percussion reproduce` (docs/reproduction.md): it runs the paper's studies — the heavy and light "
-        "falling bars over the paper's speeds, the mesh-objectivity study, the ring and the slab — and checks every "
-        "claim of SPEC §5 against the results, with the paper's printed parameters and with the calibrated ones "
-        "(`falling-bar-calibrated`, [docs/calibration.md](../calibration.md))."))
+        f"written by `percussion reproduce` ([docs/reproduction.md]({docs_link(folder, 'reproduction.md')})): it runs "
+        "the paper's studies — the heavy and light falling bars over the paper's speeds, the mesh-objectivity study, "
+        f"the ring and the slab — and checks every claim of the paper ([docs/paper-claims.md]({claims_page})) against "
+        "the results, with the paper's printed parameters and with the calibrated ones (`falling-bar-calibrated`, "
+        f"[docs/calibration.md]({calibration}))."))
     doc.add(Heading(2, "In short"))
-    doc.add(Bullets([
-        "**The printed parameters do not reproduce the paper** (SPEC §5 found the heavy bar rebounding whole up to "
-        "3.125 m/s and the light bar not breaking at 6.25–12.5 m/s). Here, of the "
-        f"{n} claims, **{counts['printed']['agrees']} agree** with the printed parameters "
-        f"({counts['printed']['partly']} partly, {counts['printed']['differs']} differ"
-        + (f", {counts['printed']['not run']} not run" if counts['printed']['not run'] else "") + ").",
-        f"**The calibrated set comes closer on the falling bar**: {counts['calibrated']['agrees']} agree, "
-        f"{counts['calibrated']['partly']} partly, {counts['calibrated']['differs']} differ"
-        + (f", {counts['calibrated']['not run']} not run" if counts['calibrated']['not run'] else "")
-        + f" (it is defined for the bars only; the ring and the slab rows have no calibrated set). The calibration "
-        f"study scored it {c['score_calibrated']:.3f} with {c['met_calibrated']} of {c['terms']} falling-bar claims met "
-        f"on 200 × 10, against {c['score_printed']:.3f} and {c['met_printed']} of {c['terms']} for the printed set "
-        "(docs/calibration.md). It is a set that reproduces more of the sequence, not the paper's values: 263 times "
-        "denser, μ 42 times larger, c 1,000 times smaller than printed.",
-        "**Not mesh-objective**: the lengths of the gradient term, sqrt(k/w) and sqrt(k/c), are far below every element; "
-        "the bands are as narrow as the mesh allows (section 4).",
-        f"The full claims table is [section 6](#6-every-claim-of-spec-5). Plan of this run: {results.plan.describe()}.",
-        _timing_line(t),
-    ]))
+    onset = ". ".join(_relink(t, folder) for t in (_onset(results, "printed", "heavy"), _onset(results, "printed", "light"))
+                      if t)
+    mesh = next((e for e in table if e["key"] == "heavy_mesh_objective"), None)
+    mesh_notes = note_texts(results, [{"printed": {"notes": ["mesh"]}, "calibrated": {"notes": ["mesh"]}}])
+    mesh_text = " ".join(_relink(t, folder) + "." for t in mesh_notes.values() if t)
+    items = [
+        f"**With the printed parameters**, of the {n} claims {_counts_text(counts['printed'])}."
+        + (f" {onset}." if onset else ""),
+        f"**With the calibrated set**: {_counts_text(counts['calibrated'])} (it is defined for the bars only; the "
+        "ring and the slab rows have no calibrated set)."
+        + (f" {_scores(results)} ([docs/calibration.md]({calibration}))." if _scores(results) else "")
+        + (f" {_ratios(results)}" if _ratios(results) else ""),
+    ]
+    if mesh is not None and mesh["printed"]["verdict"] != "not run":
+        word = {p: mesh[p]["verdict"] for p in ("printed", "calibrated")}
+        items.append(f"**Mesh objectivity** (section 4): printed **{word['printed']}**, calibrated "
+                     f"**{word['calibrated']}**." + (f" {mesh_text}" if mesh_text else ""))
+    items += [f"The full claims table is [section 6](#6-every-claim-of-the-paper). Plan of this run: "
+              f"{results.plan.describe()}.", _timing_line(results.timing)]
+    doc.add(Bullets(items))
 
 
 def _timing_line(t: dict) -> str:
@@ -189,9 +260,9 @@ def _objectivity(doc: Document, results: Results, folder: Path, table: list[dict
                       f"{', '.join(f'{s:g}' for s in results.plan.objectivity_ring_sizes)} mm; each β+ sampled on one "
                       "400 × 20 grid over the bar (`percussion.studies.objectivity`)."
                       + ("" if any(math.isclose(s, 5.0) for s in results.plan.objectivity_sizes) else
-                         " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan: the non-local moves, one "
-                         "local solve at a time, took more than 15 minutes for the printed bar on that mesh here; "
-                         "docs/mesh_objectivity.md has the three meshes without the moves.")))
+                         " The paper's h̄/4 = 5 mm (32,000 elements) is not in this plan; "
+                         f"[docs/mesh_objectivity.md]({docs_link(folder, 'mesh_objectivity.md')}) has the three "
+                         "meshes without the non-local moves.")))
     out = []
     for r in rows:
         name = f"{'bar' if r['study'] == 'bar' else 'ring'}, {r['parameters']}"
@@ -211,10 +282,14 @@ def _objectivity(doc: Document, results: Results, folder: Path, table: list[dict
     if path is not None:
         doc.add(Figure(path, "The heavy bar at 5 m/s: β+ sampled on the common grid, by mesh and parameter set."))
     entry = next(e for e in table if e["key"] == "heavy_mesh_objective")
+    lengths = [max(r["length_k_over_w"], r["length_k_over_c"]) for r in rows
+               if r.get("length_k_over_w") is not None and r.get("length_k_over_c") is not None and "h" in r]
+    below = bool(lengths) and max(lengths) < min(r["h"] for r in rows if "h" in r)
     doc.add(Paragraph(f"Verdict (rule of section 6): printed **{entry['printed']['verdict']}**, calibrated "
                       f"**{entry['calibrated']['verdict']}**. The only length in the functional is that of the gradient "
-                      "term k|∇β|²: sqrt(k/w) and sqrt(k/c), in the last column, far below h̄, so a band is one or two "
-                      "elements wide whatever the mesh and its area and whether a thin ligament survives follow h̄."))
+                      "term k|∇β|²: sqrt(k/w) and sqrt(k/c), in the last column"
+                      + (", below every h̄ run here, so a band is as narrow as the mesh allows and its area, and whether "
+                         "a thin ligament survives, follow h̄." if below else ".")))
 
 
 def _ring_and_slab(doc: Document, results: Results, folder: Path) -> None:
@@ -246,23 +321,42 @@ def _ring_and_slab(doc: Document, results: Results, folder: Path) -> None:
                 doc.add(Figure(path, f"Fig. {number}: the {name}, {label}.", width="70%"))
 
 
-def _claims(doc: Document, table: list[dict]) -> None:
-    doc.add(Heading(2, "6. Every claim of SPEC §5"))
+def _claims(doc: Document, results: Results, table: list[dict], folder: Path) -> None:
+    doc.add(Heading(2, "6. Every claim of the paper"))
     doc.add(Paragraph(
-        "One row per sentence of SPEC §5's account of the paper. Verdict: **agrees** when the rule's term is ≥ "
-        f"{MET}, **partly** when ≥ 0.5, **differs** below, **not run** when the plan did not hold the cases. The rules "
-        "of `percussion.studies.claims` (the calibration's score) are used as they are; the others are stated in "
-        "`percussion.studies.reproduction.claims_table` and in the rules table below. Where a rule cannot decide the "
-        "whole claim, the rules table says which part is judged from the picture."))
+        f"One row per claim of [docs/paper-claims.md]({docs_link(folder, 'paper-claims.md')}). Verdict: **agrees** "
+        f"when the rule's term is ≥ {MET}, **partly** when ≥ 0.5, **differs** below, **not run** when the plan did not "
+        "hold the cases. The rules of `percussion.studies.claims` (the calibration's score) are used as they are; the "
+        "others are stated in `percussion.studies.reproduction.claims_table` and in the rules table below. Where a "
+        "rule cannot decide the whole claim, the rules table says which part is judged from the picture. Where a "
+        "claim does not agree, the last column names the notes below the table that bear on it; each note is "
+        "computed from this run's results."))
+    texts = note_texts(results, table)
+    labels: dict[tuple[str, str], str] = {}
+    for e in table:
+        for p in ("printed", "calibrated"):
+            for k in e[p].get("notes", []):
+                if texts.get((p, k)) and (p, k) not in labels:
+                    labels[(p, k)] = _letter(len(labels))
     rows = []
     for i, e in enumerate(table, 1):
-        reasons = " / ".join(f"{p}: {e[p]['reason']}" for p in ("printed", "calibrated") if e[p]["reason"])
+        refs = "; ".join(f"{p}: " + ", ".join(f"({labels[(p, k)]})" for k in e[p]["notes"] if (p, k) in labels)
+                         for p in ("printed", "calibrated") if any((p, k) in labels for k in e[p].get("notes", [])))
         rows.append([str(i), e["subject"], e["paper"], e["printed"]["observed"], f"**{e['printed']['verdict']}**",
-                     e["calibrated"]["observed"], f"**{e['calibrated']['verdict']}**", reasons or "—"])
+                     e["calibrated"]["observed"], f"**{e['calibrated']['verdict']}**", refs or "—"])
     doc.add(Table(["#", "subject", "the paper says", "printed: the product gives", "printed",
-                   "calibrated: the product gives", "calibrated", "reason where known"], rows))
+                   "calibrated: the product gives", "calibrated", "notes"], rows))
+    if labels:
+        doc.add(Heading(3, "Why a claim does not agree"))
+        doc.add(Bullets([f"**({label})** {_relink(texts[(p, k)], folder)}."
+                         for (p, k), label in labels.items()]))
     doc.add(Heading(3, "The rules"))
     doc.add(Table(["#", "claim", "rule"], [[str(i), e["key"], e["rule"]] for i, e in enumerate(table, 1)]))
+
+
+def _letter(i: int) -> str:
+    """a, b, …, z, aa, ab, …"""
+    return _letter(i // 26 - 1) + chr(97 + i % 26) if i >= 26 else chr(97 + i)
 
 
 def build(results: Results, folder: str | Path) -> tuple[Document, list[dict]]:
@@ -270,16 +364,16 @@ def build(results: Results, folder: str | Path) -> tuple[Document, list[dict]]:
     folder = Path(folder)
     table = evaluate(results)
     doc = Document("Reproducing Freddi and Frémond's collisions: what this package predicts")
-    _intro(doc, results, table)
+    _intro(doc, results, table, folder)
     _bars(doc, results, folder, "heavy", 1, "2")
     _bars(doc, results, folder, "light", 2, "8")
     _fields(doc, results, folder)
     _objectivity(doc, results, folder, table)
     _ring_and_slab(doc, results, folder)
-    _claims(doc, table)
+    _claims(doc, results, table, folder)
     doc.add(Heading(2, "How this report was made"))
     doc.add(Paragraph(f"`{results.timing.get('command', 'percussion reproduce')}`; plan: {results.plan.describe()}. "
                       + _timing_line(results.timing) + " Every case is `percussion run` in its own process, run through "
-                      "`percussion sweep` (Dask LocalCluster; docs/sweep.md): the case folders are under `runs/` (not "
+                      f"`percussion sweep` (Dask LocalCluster; [docs/sweep.md]({docs_link(folder, 'sweep.md')})): the case folders are under `runs/` (not "
                       "kept in the repository), and the same command into the same folder reuses every finished case."))
     return doc, table
