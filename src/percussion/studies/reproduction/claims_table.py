@@ -485,7 +485,15 @@ def contact_to_mass(s: dict) -> float | None:
     return weight / (float(m["rho"]) * float(g["length"]) * float(g["height"]))
 
 
-def _onset(results: Results, parameters: str, bar: str) -> str:
+def _count(s: dict) -> str:
+    """``7 pieces``, ``1 piece (+2 debris)``."""
+    n, d = _pieces(s), int(s.get("n_debris") or 0)
+    return f"{n} piece{'' if n == 1 else 's'}" + (f" (+{d} debris)" if d else "")
+
+
+def _onset(results: Results, parameters: str, bar: str, explain: bool = True) -> str:
+    """Where the bar first fractures in this run; for the printed set (``explain``) the
+    contact term's weight over the mass, which makes a whole rebound the cheaper answer."""
     cases = _bar_cases(results, parameters, bar)
     if not cases:
         return ""
@@ -497,15 +505,15 @@ def _onset(results: Results, parameters: str, bar: str) -> str:
         text = f"{who} is not fractured at any speed run ({_speeds(intact)} m/s)"
     elif not intact:
         v, s0 = broken[0]
-        text = f"{who} is fractured at every speed run, already at {v:g} m/s ({_n(s0)} piece(s), {regime(s0)})"
+        text = f"{who} is fractured at every speed run, already at {v:g} m/s ({_count(s0)}, {regime(s0)})"
     elif max(intact) < broken[0][0]:
         v, s0 = broken[0]
         text = (f"{who} is not fractured at {_speeds(intact)} m/s and first fractures at {v:g} m/s "
-                f"({_n(s0)} piece(s), {regime(s0)})")
+                f"({_count(s0)}, {regime(s0)})")
     else:
         text = f"{who} is not fractured at {_speeds(intact)} m/s and fractured at {_speeds(v for v, _ in broken)} m/s"
     ratio = contact_to_mass(cases[0][1])
-    if ratio is not None and parameters == "printed":
+    if ratio is not None and parameters == "printed" and explain:
         text += (f"; its contact term λs·l is {ratio:,.0f} times its mass ρA, so the contact points rebound almost "
                  "elastically and a whole rebound costs less in J than a crack through the bar "
                  "([paper-claims.md](../paper-claims.md#what-the-printed-parameters-give))")

@@ -12,7 +12,9 @@ one (another page of the repository's docs) relative to the report's folder.
 
 The page reads at a phone's width as on a desktop: it declares the viewport, a table
 wider than the page scrolls sideways inside its own box (``div.table``), pictures scale
-down to the width (never up), and long code words break.
+down to the width (never up), and long code words break. A picture wider than
+:data:`WIDE_FIGURE` pixels (the damage strips, whose labels would be too small at a
+third of their size) keeps 760 px at a phone's width and scrolls sideways in its box.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["Document", "Heading", "Paragraph", "Note", "Bullets", "Table", "Figure", "to_markdown", "to_html",
-           "inline_html", "anchor"]
+           "inline_html", "anchor", "png_width", "WIDE_FIGURE"]
 
 
 @dataclass
@@ -179,8 +181,19 @@ div.note { border: 1px solid #d9a400; background: #fff8e0; padding: .6em .9em; b
   ul { padding-left: 1.2em; }
   table { font-size: 0.82em; }
   td { min-width: 7em; }
+  figure.wide div.picture { overflow-x: auto; -webkit-overflow-scrolling: touch; }
+  figure.wide img { max-width: none !important; width: 760px; }
 }
 """
+
+
+WIDE_FIGURE = 900  # px: a picture wider than this scrolls sideways at a phone's width instead of shrinking
+
+
+def png_width(path: Path) -> int:
+    """The width in pixels of a PNG file (its IHDR chunk); 0 when it is not a PNG."""
+    head = Path(path).read_bytes()[:24]
+    return int.from_bytes(head[16:20], "big") if head[:8] == b"\x89PNG\r\n\x1a\n" else 0
 
 
 def _data_uri(path: Path) -> str:
@@ -209,8 +222,9 @@ def to_html(doc: Document) -> str:
             body = "".join("<tr>" + "".join(f"<td>{inline_html(str(c))}</td>" for c in row) + "</tr>" for row in b.rows)
             out.append(f'<div class="table"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>')
         elif isinstance(b, Figure):
-            out.append(f'<figure><img src="{_data_uri(b.path)}" alt="{html.escape(b.caption)}" '
-                       f'style="max-width: {html.escape(b.width)}"><figcaption>{inline_html(b.caption)}</figcaption></figure>')
+            wide = ' class="wide"' if png_width(b.path) > WIDE_FIGURE else ""
+            out.append(f'<figure{wide}><div class="picture"><img src="{_data_uri(b.path)}" alt="{html.escape(b.caption)}" '
+                       f'style="max-width: {html.escape(b.width)}"></div><figcaption>{inline_html(b.caption)}</figcaption></figure>')
         else:
             raise TypeError(f"unknown block {type(b).__name__}")
     out += ["</body>", "</html>"]

@@ -182,10 +182,10 @@ def _intro(doc: Document, results: Results, table: list[dict], folder: Path) -> 
         "the results, with the paper's printed parameters and with the calibrated ones (`falling-bar-calibrated`, "
         f"[docs/calibration.md]({calibration}))."))
     doc.add(Heading(2, "In short"))
-    onset = ". ".join(_relink(t, folder) for t in (_onset(results, "printed", "heavy"), _onset(results, "printed", "light"))
-                      if t)
+    onset = ". ".join(_relink(t, folder) for t in (_onset(results, "printed", "heavy"),
+                                                   _onset(results, "printed", "light", explain=False)) if t)
     mesh = next((e for e in table if e["key"] == "heavy_mesh_objective"), None)
-    mesh_notes = note_texts(results, [{"printed": {"notes": ["mesh"]}, "calibrated": {"notes": ["mesh"]}}])
+    mesh_notes = note_texts(results, [{"printed": {"notes": ["mesh"]}, "calibrated": {"notes": []}}])
     mesh_text = " ".join(_relink(t, folder) + "." for t in mesh_notes.values() if t)
     items = [
         f"**With the printed parameters**, of the {n} claims {_counts_text(counts['printed'])}."
