@@ -172,7 +172,18 @@ def test_notes_follow_the_results():
     assert ct.contact_to_mass(_summary()) == pytest.approx(2000.0)
     assert ct.contact_to_mass(_summary(rho=3e-6)) == pytest.approx(20000.0)
     assert ct.contact_to_mass({"parameters": {"geometry": {"kind": "annulus"}}}) is None
-    # the calibrated set meets the falling-bar claims that agree, counted from the table
+    # the first fracture, not the last, with a third speed broken too
+    three = Plan("three", heavy_velocities=(1.5625, 3.125, 6.25), light_velocities=(6.25,), objectivity_sizes=(),
+                 objectivity_ring_sizes=(), ring=False, slab=False)
+    r3 = _results(three, broken_at_3125=True)
+    r3.bars[("printed", "heavy", 6.25)] = Case(_summary(3, "fractured", "falls", v=6250.0))
+    assert ct.note_texts(r3, ct.evaluate(r3))[("printed", "heavy onset")].startswith(
+        "With the printed parameters the heavy bar is not fractured at 1.5625 m/s and first fractures at 3.125 m/s "
+        "(7 pieces, fractured)")
+    # the calibrated set meets the falling-bar claims that agree (not those partly met), counted from the table
+    whole.bars[("calibrated", "light", 6.25)] = Case(_summary(3, "fractured", v=6250.0, rho=7.89e-4))  # 3 of 4: partly
+    t_whole = ct.evaluate(whole)
+    assert any(e["calibrated"]["verdict"] == "partly" for e in t_whole if e["key"] in ct.paper.CLAIMS)
     met = sum(e["calibrated"]["verdict"] == "agrees" for e in t_whole if e["key"] in ct.paper.CLAIMS)
     run = sum(e["calibrated"]["verdict"] != "not run" for e in t_whole if e["key"] in ct.paper.CLAIMS)
     trade = ct.note_texts(whole, t_whole)[("calibrated", "trade-off")]
