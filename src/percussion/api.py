@@ -4,27 +4,32 @@
 >>> scenario = percussion.load("falling-bar", ["mesh.nx=40", "mesh.ny=2"])
 >>> result = percussion.solve(scenario)          # doctest: +SKIP
 >>> result.U_plus, result.beta_plus, result.objective   # doctest: +SKIP
+
+:func:`run` is ``percussion run`` as a function: the command and each case of a sweep
+(:mod:`percussion.studies.child`) call it, so both write the same files and say the same.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from typing import Callable
+from typing import Callable, TextIO
 
 from . import scenario as _scenario
+from .exit_codes import ExitCode
 from .discrete import discretize
 from .mesh import build_mesh
 from .result import Result
 from .scenario import Scenario, ScenarioError
 from .solver import Checkpoint, load_checkpoint, solve_problem
 
-__all__ = ["load", "solve"]
+__all__ = ["load", "solve", "run"]
 
 
 def load(source: str | Path, overrides=()) -> Scenario:
@@ -194,3 +199,108 @@ def solve(
         start_states={o.name: (o.U, o.beta) for o in outputs},
         T_before=T_before,
     )
+
+
+def run(
+    source: str | Path,
+    overrides=(),
+    out: str | Path | None = None,
+    restart: str | Path | None = None,
+    force: bool = False,
+    progress: str | None = None,
+    quiet: bool = False,
+    stdout: TextIO | None = None,
+    stderr: TextIO | None = None,
+) -> ExitCode:
+    """``percussion run SOURCE --set OVERRIDES --out OUT``: load the scenario, solve it and
+    write its outputs into ``out`` (default ``results/<name>/``), saying what the command
+    says: the result line on ``stdout``, the notes, warnings and errors on ``stderr``
+    (default ``sys.stdout``, ``sys.stderr``). ``progress``: ``"live"``, ``"log"`` or None
+    (:class:`percussion.progress.Progress`); ``quiet``: no note of where the results go.
+
+    Returns the command's :class:`~percussion.exit_codes.ExitCode`: ``OK``;
+    ``INPUT`` (a scenario, mesh, checkpoint or output folder refused, with its
+    ``percussion: error:`` line; nothing written); ``NOT_CONVERGED`` (outputs written);
+    ``SOLVER`` (no result; the checkpoint is kept). ``KeyboardInterrupt`` is told and
+    returned as ``INTERRUPTED``."""
+    from .mesh import MeshError
+    from .output.report import OutputFolderError
+    from .solver import CheckpointError
+
+    stdout = sys.stdout if stdout is None else stdout
+    stderr = sys.stderr if stderr is None else stderr
+    try:
+        return _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr)
+    except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
+        print(f"percussion: error: {exc}", file=stderr)
+        return ExitCode.INPUT
+
+
+def _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr) -> ExitCode:
+    from .output.report import check_output_folder, clear_outputs, write_outputs
+    from .progress import Progress
+    from .solver import SolverFailure
+
+    scenario = load(source, overrides)
+    out = Path(out) if out is not None else Path("results") / scenario.name
+    checkpoint = out / "checkpoint.npz"
+    # continuing the folder's own run (--restart DIR/checkpoint.npz, parameters possibly
+    # changed) replaces its results by design; anything else must match them or --force
+    own_restart = restart is not None and Path(restart).resolve() == checkpoint.resolve()
+    check_output_folder(out, _scenario.to_dict(scenario), force=force or own_restart)
+    if not quiet:
+        print(f"percussion: {scenario.name} -> {out}/", file=stderr, flush=True)
+    t0 = time.perf_counter()
+    shown = None if progress is None else Progress(scenario.solver.q_path, progress, stream=stderr)
+    try:
+        try:
+            result = solve(scenario, restart=restart, checkpoint=checkpoint, progress=shown,
+                           on_start=lambda: clear_outputs(out))
+        finally:  # the live line goes before anything else is printed
+            if shown is not None:
+                shown.close()
+    except SolverFailure as exc:
+        print(f"percussion: solver failure: {exc}", file=stderr)
+        if checkpoint.exists():
+            print(f"percussion: the last good state is in {checkpoint}; see docs/troubleshooting.md", file=stderr)
+        return ExitCode.SOLVER
+    except KeyboardInterrupt:
+        print(f"\npercussion: interrupted; {checkpoint} holds the last outer iteration "
+              f"(continue with --restart {checkpoint})", file=stderr)
+        return ExitCode.INTERRUPTED
+    for start in result.starts:
+        if "failed" in start:
+            print(f"percussion: warning: start '{start['name']}' broke down, the other start(s) gave the "
+                  f"answer: {start['failed']}", file=stderr)
+    for warning in result.problem.warnings:
+        print(f"percussion: warning: {warning}", file=stderr)
+    written = write_outputs(result, out)
+    s = written["summary"]
+    if s["ambiguity"]:
+        print(f"percussion: warning: {s['ambiguity']} (summary.json -> minima)", file=stderr)
+    for name, what in s["degraded"].items():
+        print(f"percussion: warning: start '{name}' took degraded steps: {what} (see docs/troubleshooting.md)",
+              file=stderr)
+    degraded = f", DEGRADED steps in {len(s['degraded'])} start(s)" if s["degraded"] else ""
+    if s["ambiguity"]:
+        degraded += ", PIECE COUNT UNCERTAIN"
+    if s["almost_solved_steps"]:
+        degraded += f" ({s['almost_solved_steps']} of {s['velocity_steps']} velocity steps almost solved)"
+    debris = f" ({s['n_debris']} of them mesh-scale debris)" if s["n_debris"] else ""
+    print(
+        f"percussion: {scenario.name}: J = {s['objective']:.6e}, KKT = {s['kkt_residual']:.1e}, "
+        f"{s['n_fragments']} piece(s){debris}, kinetic energy {s['kinetic_energy_before']:.4e} -> "
+        f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'}{degraded} "
+        f"in {time.perf_counter() - t0:.1f} s; results in {out}/",
+        file=stdout,
+    )
+    if not s["converged"]:
+        more = 2 * scenario.solver.max_iterations
+        print(
+            f"percussion: not converged within solver.max_iterations = {scenario.solver.max_iterations} "
+            f"(KKT residual {s['kkt_residual']:.1e}, asked {scenario.solver.kkt_tolerance:g}); continue with "
+            f"--restart {checkpoint} --set solver.max_iterations={more}",
+            file=stderr,
+        )
+        return ExitCode.NOT_CONVERGED
+    return ExitCode.OK

@@ -3,7 +3,7 @@
 stdout carries only the result line of a run (and the output of ``scenarios``, ``show``);
 progress (``percussion.progress``), warnings and errors go to stderr.
 
-Exit codes: 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
+Exit codes (:class:`percussion.exit_codes.ExitCode`): 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
 3 solved but not converged (results written, marked ``converged: false``);
 4 the solver broke down (no result written; the last checkpoint is kept);
 130 interrupted (Ctrl-C; the checkpoint holds the last outer iteration).
@@ -12,11 +12,10 @@ Exit codes: 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
-import time
-from pathlib import Path
 
-EXIT_OK, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_SOLVER, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
+from .exit_codes import ExitCode
 
 _RUN_HELP = """\
 Solve one collision and write its results to DIR (default results/<name>/):
@@ -119,7 +118,7 @@ def _sweep_parser(sub) -> None:
     sw.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                     help="override a key in every case, as for run (repeatable)")
     sw.add_argument("--workers", type=int, metavar="N",
-                    help="worker processes of the local Dask cluster (default: one per 4 cores, at least 1)")
+                    help="worker processes of the local Dask cluster (default: one per two cores, at least 1)")
     sw.add_argument("--scheduler", metavar="ADDRESS",
                     help="an existing Dask scheduler, e.g. tcp://host:8786, instead of a local cluster")
     sw.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>-sweep/)")
@@ -139,11 +138,11 @@ def _sweep(args) -> int:
                       scheduler=args.scheduler, progress=mode, say=say)
     except SweepError as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return ExitCode.INPUT
     except KeyboardInterrupt:
         print("\npercussion: sweep interrupted; the finished cases are kept, run the same command again to "
               "finish the others", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return ExitCode.INTERRUPTED
     for name in table.failed:
         row = next(r for r in table.rows if r["folder"] == name)
         print(f"percussion: case {name} failed: {row['message']}", file=sys.stderr)
@@ -168,6 +167,9 @@ Writes to DIR (default results/calibration/):
                     the pieces of each case, failed cases, wall time, folder
   best.json         the best trial: parameters, the --set lines of both bars, score,
                     terms, claims met and missed, and the printed parameters' score
+  history.png       each completed trial's score and the best so far
+  importance.json   from 3 completed trials: each parameter's importance (Optuna's
+                    PED-ANOVA) for the score and for each claim's term
 --trials N is the number of completed trials the study should hold: the same command
 again resumes the study (a killed trial is run again). Exit codes: 0 done, 2 bad input
 or no optuna, 130 interrupted. See docs/calibration.md.
@@ -182,7 +184,7 @@ def _calibrate_parser(sub) -> None:
     ca.add_argument("--trials", type=int, default=50, metavar="N",
                     help="completed trials the study should hold (default 50)")
     ca.add_argument("--workers", type=int, metavar="N",
-                    help="worker processes of the local Dask cluster (default: one per 4 cores, at least 1)")
+                    help="worker processes of the local Dask cluster (default: one per two cores, at least 1)")
     ca.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler instead of a local cluster")
     ca.add_argument("--out", metavar="DIR", default="results/calibration",
                     help="output folder (default: results/calibration/)")
@@ -216,17 +218,17 @@ def _calibrate(args) -> int:
                            seed=args.seed, say=say, **kwargs)
     except CalibrateError as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return ExitCode.INPUT
     except KeyboardInterrupt:
         print("\npercussion: calibration interrupted; run the same command again to resume the study",
               file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return ExitCode.INTERRUPTED
     b = result.best
     best = (f"best trial {b['trial']}: score {b['score']:.3f}, {len(b['met'])} of {len(b['terms'])} claims met"
             if b else "no completed trial")
     print(f"percussion: calibrate: {sum(r['state'] == 'COMPLETE' for r in result.rows)} completed trial(s), "
           f"{result.ran} run now; {best}; trials.csv, best.json in {result.out}/")
-    return EXIT_OK
+    return ExitCode.OK
 
 
 _REPRODUCE_HELP = """\
@@ -260,21 +262,21 @@ def _reproduce_parser(sub) -> None:
     rp.add_argument("--quiet", action="store_true", help="no progress, no notes (warnings and errors only)")
 
 
-def _reproduce(args) -> int:
+def _reproduce(args, argv: list[str]) -> int:
     from .studies.reproduction import ReproduceError, reproduce
 
     say = None if args.quiet else (lambda text: print(f"percussion: {text}", file=sys.stderr, flush=True))
-    command = "percussion reproduce" + (" --quick" if args.quick else "") + (f" --out {args.out}" if args.out else "")
+    command = shlex.join(["percussion", *argv])  # run.json records the command as it was given
     try:
         r = reproduce(args.quick, args.out, workers=args.workers, progress=None if args.quiet else "log", say=say,
                       command=command)
     except ReproduceError as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return ExitCode.INPUT
     except KeyboardInterrupt:
         print("\npercussion: reproduce interrupted; the finished cases are kept, run the same command again to "
               "finish", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return ExitCode.INTERRUPTED
     t = r.results.timing
     counts = {p: sum(e[p]["verdict"] == "agrees" for e in r.claims) for p in ("printed", "calibrated")}
     print(f"percussion: reproduce: {t['ran']} case(s) run, {t['kept']} kept, {t['wall_s']:.0f} s; claims agreeing: "
@@ -283,92 +285,22 @@ def _reproduce(args) -> int:
     return r.exit_code
 
 
-def _progress(args, q_path):
+def _progress_mode(args) -> str | None:
     """The progress display (``percussion.progress``), all on stderr: none with
     ``--quiet``; log lines with ``--progress``; else one live line when stderr is a
     terminal, nothing when it is not."""
-    from .progress import Progress
-
     if args.quiet:
         return None
     if args.progress:
-        return Progress(q_path, "log")
-    return Progress(q_path, "live") if sys.stderr.isatty() else None
+        return "log"
+    return "live" if sys.stderr.isatty() else None
 
 
 def _run(args) -> int:
-    from . import api
-    from .output.report import check_output_folder, clear_outputs, write_outputs
-    from .scenario import to_dict
-    from .solver import SolverFailure
+    from .api import run
 
-    scenario = api.load(args.scenario, args.set)
-    out = Path(args.out) if args.out else Path("results") / scenario.name
-    checkpoint = out / "checkpoint.npz"
-    # continuing the folder's own run (--restart DIR/checkpoint.npz, parameters possibly
-    # changed) replaces its results by design; anything else must match them or --force
-    own_restart = args.restart is not None and Path(args.restart).resolve() == checkpoint.resolve()
-    check_output_folder(out, to_dict(scenario), force=args.force or own_restart)
-    if not args.quiet:
-        print(f"percussion: {scenario.name} -> {out}/", file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    progress = _progress(args, scenario.solver.q_path)
-    try:
-        try:
-            result = api.solve(
-                scenario,
-                restart=args.restart,
-                checkpoint=checkpoint,
-                progress=progress,
-                on_start=lambda: clear_outputs(out),
-            )
-        finally:  # the live line goes before anything else is printed
-            if progress is not None:
-                progress.close()
-    except SolverFailure as exc:
-        print(f"percussion: solver failure: {exc}", file=sys.stderr)
-        if checkpoint.exists():
-            print(f"percussion: the last good state is in {checkpoint}; see docs/troubleshooting.md", file=sys.stderr)
-        return EXIT_SOLVER
-    except KeyboardInterrupt:
-        print(f"\npercussion: interrupted; {checkpoint} holds the last outer iteration "
-              f"(continue with --restart {checkpoint})", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    for start in result.starts:
-        if "failed" in start:
-            print(f"percussion: warning: start '{start['name']}' broke down, the other start(s) gave the "
-                  f"answer: {start['failed']}", file=sys.stderr)
-    for warning in result.problem.warnings:
-        print(f"percussion: warning: {warning}", file=sys.stderr)
-    written = write_outputs(result, out)
-    s = written["summary"]
-    if s["ambiguity"]:
-        print(f"percussion: warning: {s['ambiguity']} (summary.json -> minima)", file=sys.stderr)
-    for name, what in s["degraded"].items():
-        print(f"percussion: warning: start '{name}' took degraded steps: {what} (see docs/troubleshooting.md)",
-              file=sys.stderr)
-    degraded = f", DEGRADED steps in {len(s['degraded'])} start(s)" if s["degraded"] else ""
-    if s["ambiguity"]:
-        degraded += ", PIECE COUNT UNCERTAIN"
-    if s["almost_solved_steps"]:
-        degraded += f" ({s['almost_solved_steps']} of {s['velocity_steps']} velocity steps almost solved)"
-    debris = f" ({s['n_debris']} of them mesh-scale debris)" if s["n_debris"] else ""
-    print(
-        f"percussion: {scenario.name}: J = {s['objective']:.6e}, KKT = {s['kkt_residual']:.1e}, "
-        f"{s['n_fragments']} piece(s){debris}, kinetic energy {s['kinetic_energy_before']:.4e} -> "
-        f"{s['kinetic_energy_after']:.4e}, {'converged' if s['converged'] else 'NOT converged'}{degraded} "
-        f"in {time.perf_counter() - t0:.1f} s; results in {out}/"
-    )
-    if not s["converged"]:
-        more = 2 * scenario.solver.max_iterations
-        print(
-            f"percussion: not converged within solver.max_iterations = {scenario.solver.max_iterations} "
-            f"(KKT residual {s['kkt_residual']:.1e}, asked {scenario.solver.kkt_tolerance:g}); continue with "
-            f"--restart {checkpoint} --set solver.max_iterations={more}",
-            file=sys.stderr,
-        )
-        return EXIT_NOT_CONVERGED
-    return EXIT_OK
+    return run(args.scenario, args.set, args.out, restart=args.restart, force=args.force,
+               progress=_progress_mode(args), quiet=args.quiet)
 
 
 def main(argv=None) -> int:
@@ -377,25 +309,26 @@ def main(argv=None) -> int:
     from .scenario import ScenarioError, builtin_names, builtin_text
     from .solver import CheckpointError
 
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args = _parser().parse_args(argv)
     try:
         if args.command == "scenarios":
             for name in builtin_names():
                 print(name)
-            return EXIT_OK
+            return ExitCode.OK
         if args.command == "show":
             print(builtin_text(args.name), end="")
-            return EXIT_OK
+            return ExitCode.OK
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "calibrate":
             return _calibrate(args)
         if args.command == "reproduce":
-            return _reproduce(args)
+            return _reproduce(args, argv)
         return _run(args)
     except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return ExitCode.INPUT
 
 
 if __name__ == "__main__":

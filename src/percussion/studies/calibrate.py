@@ -21,10 +21,13 @@ command holds; in a shared storage, RUNNING with a heartbeat older than
 :data:`GRACE_S`) or interrupted (Ctrl-C) is failed and its parameters enqueued again;
 its sweeps' finished cases are in the folder of those parameters and are not run again.
 
-The sampler is Optuna's TPE, seeded (``seed``); a new study first evaluates the printed
-parameters (SPEC §4; user attribute ``enqueued = "printed"``, so their score on the same
-mesh is in the study) and the best point of an earlier coarse search (``λs = 0.003``, the
-material constants × 0.015; ``enqueued = "earlier search"``).
+The sampler is Optuna's TPE (:func:`sampler`), whose random state for trial ``n`` is a
+function of ``seed`` and ``n`` (:func:`trial_seed`): a resumed study draws what the same
+study run by one command would have drawn, never again the points an earlier command drew. A
+new study first evaluates the printed parameters (SPEC §4; user attribute ``enqueued =
+"printed"``, so their score on the same mesh is in the study) and the best point of an
+earlier coarse search (``λs = 0.003``, the material constants × 0.015; ``enqueued =
+"earlier search"``).
 """
 
 from __future__ import annotations
@@ -33,23 +36,22 @@ import csv
 import hashlib
 import io
 import json
-import logging
 import math
-import os
-import signal
 import time
 import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Sequence
 
 from ..output.files import atomic_write_text
 from .claims import CLAIMS, HEAVY_VELOCITIES, LIGHT_VELOCITIES, MET, score
-from .sweep import NEEDS_DISTRIBUTED, SweepError, default_workers, folder_lock, sweep
+from .cluster import NEEDS_DISTRIBUTED, ClusterError, check_scheduler, default_workers, scheduler_address
+from .folders import claimed_folder
+from .sweep import SweepError, sweep
 from .table import DONE_STATUSES
 
-__all__ = ["calibrate", "CalibrateError", "Calibration", "PARAMETERS", "NEEDS_OPTUNA", "parse_mesh"]
+__all__ = ["calibrate", "CalibrateError", "Calibration", "PARAMETERS", "NEEDS_OPTUNA", "parse_mesh", "sampler",
+           "trial_seed"]
 
 NEEDS_OPTUNA = "percussion calibrate needs optuna: pip install 'percussion[calibrate]'"
 STUDY_NAME = "falling-bar"
@@ -91,6 +93,59 @@ class Calibration:
     best: dict | None
     ran: int = 0
     files: dict = field(default_factory=dict)
+
+
+N_STARTUP_TRIALS = 10  # TPE's random trials before it models the scores
+
+
+def trial_seed(seed: int, number: int) -> int:
+    """The sampler's random seed for trial ``number`` of a study seeded ``seed``
+    (``numpy.random.SeedSequence([seed, number])``): another for every trial, the same
+    whichever command runs the trial."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(seed), int(number)]).generate_state(1)[0])
+
+
+def sampler(seed: int = 0):
+    """The study's sampler: Optuna's multivariate TPE (:data:`N_STARTUP_TRIALS` random
+    trials first), made afresh for each trial with the random state
+    :func:`trial_seed` ``(seed, trial.number)``. What it draws for a trial depends on the
+    study's earlier trials and the trial's number only, not on how many trials the command
+    has run, so a study resumed by another command continues the one sequence."""
+    import optuna
+
+    class TrialSeededTPESampler(optuna.samplers.BaseSampler):
+        def __init__(self) -> None:
+            self._tpe = self._for(0)
+
+        @staticmethod
+        def _for(number: int):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                return optuna.samplers.TPESampler(seed=trial_seed(seed, number), multivariate=True,
+                                                  n_startup_trials=N_STARTUP_TRIALS)
+
+        def before_trial(self, study, trial) -> None:
+            self._tpe = self._for(trial.number)
+            self._tpe.before_trial(study, trial)
+
+        def infer_relative_search_space(self, study, trial):
+            return self._tpe.infer_relative_search_space(study, trial)
+
+        def sample_relative(self, study, trial, search_space):
+            return self._tpe.sample_relative(study, trial, search_space)
+
+        def sample_independent(self, study, trial, param_name, param_distribution):
+            return self._tpe.sample_independent(study, trial, param_name, param_distribution)
+
+        def after_trial(self, study, trial, state, values) -> None:
+            self._tpe.after_trial(study, trial, state, values)
+
+        def reseed_rng(self) -> None:
+            self._tpe.reseed_rng()
+
+    return TrialSeededTPESampler()
 
 
 def parse_mesh(text: str) -> tuple[int, int]:
@@ -158,36 +213,10 @@ def evaluate(params: dict, folder: Path, mesh=(100, 5), heavy_velocities=HEAVY_V
 
 
 def _lock(out: Path):
-    return folder_lock(out, LOCK_FILE, lambda holder: CalibrateError(
+    return claimed_folder(out, LOCK_FILE, refused=lambda holder: CalibrateError(
         f"{out}/ is used by another calibration ({holder}); wait for it to end, or calibrate into another "
         "--out (share one study with --storage)"
-    ))
-
-
-@contextmanager
-def _cluster(workers: int, scheduler: str | None) -> Iterator[str]:
-    """The scheduler address the trials' sweeps use: ``scheduler``, or that of one local
-    cluster kept for the whole study (not one per sweep)."""
-    if scheduler:
-        yield scheduler
-        return
-    from distributed import LocalCluster
-
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
-    try:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR, memory_limit=0)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    with cluster:
-        yield cluster.scheduler_address
-
-
-def _main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
+    ), error=CalibrateError)
 
 
 def _storage(optuna, url: str):
@@ -382,32 +411,29 @@ def calibrate(
     for v in [*heavy_velocities, *light_velocities]:
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise CalibrateError(f"velocity {v!r}: give falling speeds in m/s, > 0")
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CalibrateError(f"cannot create the output folder {out}/: {exc}") from None
-    out = out.resolve()
-    local = storage is None
-    url = storage or f"sqlite:///{out / 'study.db'}"
     workers = workers or default_workers()
+    if scheduler:
+        try:
+            check_scheduler(scheduler)
+        except ClusterError as exc:
+            raise CalibrateError(str(exc)) from None
     velocities = (tuple(float(v) for v in heavy_velocities), tuple(float(v) for v in light_velocities))
-    # the cases' settings are checked before anything runs (a bad --set: the scenario's message)
+    # the cases' settings are checked before anything is created (a bad --set: the scenario's message)
     from ..api import load
 
     for extra in scenario_sets(PRINTED):
         load("falling-bar", [f"mesh.nx={mesh[0]}", f"mesh.ny={mesh[1]}", *sets, *extra])
-    meta = {"mesh": list(mesh), "heavy_velocities": list(velocities[0]), "light_velocities": list(velocities[1]),
-            "set": list(sets), "ranges": {n: [p[2], p[3]] for n, p in PARAMETERS.items()},
-            "printed_parameters": PRINTED, "storage": url, "seed": seed}
+    out = Path(out)
+    local = storage is None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    with _lock(out):
+    with _lock(out) as out:
+        url = storage or f"sqlite:///{out / 'study.db'}"
+        meta = {"mesh": list(mesh), "heavy_velocities": list(velocities[0]), "light_velocities": list(velocities[1]),
+                "set": list(sets), "ranges": {n: [p[2], p[3]] for n, p in PARAMETERS.items()},
+                "printed_parameters": PRINTED, "storage": url, "seed": seed}
         rdb = _storage(optuna, url)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=10)
         try:
-            study = optuna.create_study(study_name=STUDY_NAME, storage=rdb, sampler=sampler, direction="maximize",
+            study = optuna.create_study(study_name=STUDY_NAME, storage=rdb, sampler=sampler(seed), direction="maximize",
                                         load_if_exists=True)
         except Exception as exc:
             raise CalibrateError(f"--storage {url}: cannot create or load the study ({type(exc).__name__}: {exc})") \
@@ -455,7 +481,7 @@ def calibrate(
         ran, failures = 0, 0
         rows, best = _write(out, study, meta)
         if complete() < trials:
-            with _cluster(workers, scheduler) as address:
+            with scheduler_address(workers, scheduler) as address:
                 while complete() < trials:
                     last.clear()
                     try:

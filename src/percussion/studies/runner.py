@@ -1,12 +1,13 @@
 """One case of a sweep, run where Dask puts it: ``percussion run`` in a child process.
 
-:func:`run_case` is the Dask task. It runs ``python -m percussion.studies.child PID run
-SOURCE --set ... --out OUT/.partial/<case>/ --quiet`` (``--restart`` from the
-checkpoint an interrupted attempt left there), waits for it, writes ``case.json`` (exit
-code, status, message, wall time, worker) into that folder last, and renames the folder
-to ``OUT/<case>/`` in one step. So a case folder exists only complete: a sweep killed at
-any moment leaves finished cases, and unfinished ones only under ``.partial/``, whose
-checkpoints the next sweep continues from.
+:func:`run_case` is the Dask task. It runs ``python -m percussion.studies.child PID SOURCE
+--set ...`` (``--restart checkpoint.npz`` when an interrupted attempt left one) in the
+attempt's folder ``OUT/.partial/<case>/`` (the child's output folder is ``.``, so what it
+writes into ``run.log`` names no path that the move below makes stale), waits for it,
+writes ``case.json`` (exit code, status, message, wall time, worker) into that folder
+last, and renames the folder to ``OUT/<case>/`` in one step. So a case folder exists only
+complete: a sweep killed at any moment leaves finished cases, and unfinished ones only
+under ``.partial/``, whose checkpoints the next sweep continues from.
 
 Why a child process rather than the solver in the Dask worker itself:
 
@@ -17,8 +18,9 @@ Why a child process rather than the solver in the Dask worker itself:
 * crash isolation: a case that dies (out of memory, a segmentation fault in a compiled
   kernel, killed) ends its child with a signal, which is recorded as that case's
   failure; the Dask worker, and the other cases, go on;
-* one code path: the outputs, the output-folder check, the checkpoint, the exit codes
-  and the messages are exactly those of ``percussion run``, which writes each file
+* one code path: the child runs :func:`percussion.api.run`, the function of
+  ``percussion run``: the outputs, the output-folder check, the checkpoint, the exit
+  codes and the messages are exactly the command's, and each file is written
   atomically; all memory is returned after each case.
 
 Its cost is one interpreter start and import per case (about 1 s), small next to a
@@ -33,6 +35,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import shlex
 import shutil
 import signal
 import socket
@@ -42,17 +45,14 @@ import time
 import uuid
 from pathlib import Path
 
+from ..exit_codes import ExitCode
 from ..output.files import atomic_write_text
 from .table import CASE_FILE
 
 __all__ = ["PARTIAL", "run_case", "publish", "status_of", "message_of"]
 
 PARTIAL = ".partial"  # OUT/.partial/<case>/: attempts in progress (or interrupted)
-
-# exit codes of ``percussion run`` (percussion.cli)
-_OK, _INPUT, _NOT_CONVERGED, _SOLVER, _INTERRUPTED = 0, 2, 3, 4, 130
-
-
+ATTEMPT_FILE = "attempt.json"  # in an attempt's folder only: whose attempt it is
 
 #: Environment variables of a Dask worker that the case's process must not inherit:
 #: Dask's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` for the worker's own memory, which
@@ -71,7 +71,8 @@ def child_environment(environ=None) -> dict[str, str]:
 def status_of(code: int) -> str:
     """``converged`` (0), ``not converged`` (3: outputs written), ``interrupted`` (130,
     Ctrl-C: the attempt is kept under ``.partial/`` to continue), else ``failed``."""
-    return {_OK: "converged", _NOT_CONVERGED: "not converged", _INTERRUPTED: "interrupted"}.get(code, "failed")
+    return {ExitCode.OK: "converged", ExitCode.NOT_CONVERGED: "not converged",
+            ExitCode.INTERRUPTED: "interrupted"}.get(code, "failed")
 
 
 def message_of(code: int, log: str) -> str:
@@ -86,7 +87,7 @@ def message_of(code: int, log: str) -> str:
             name = f"signal {-code}"
         tail = f"; its last words: {lines[-1]}" if lines else ""
         return f"the case's process was killed by {name} (out of memory?){tail}"
-    if code == _OK:
+    if code == ExitCode.OK:
         return ""
     for prefix in ("percussion: error: ", "percussion: solver failure: ", "percussion: not converged"):
         for ln in lines:
@@ -132,9 +133,9 @@ def record_failure(out: Path, name: str, case: dict, message: str) -> dict:
 
 def _own_attempt(partial: Path, parameters: dict) -> None:
     """Keep an interrupted attempt in ``partial`` (its checkpoint is continued) only when it
-    was an attempt at these ``parameters`` (``attempt.json``); an attempt at other ones
+    was an attempt at these ``parameters`` (:data:`ATTEMPT_FILE`); an attempt at other ones
     (the scenario or ``--set`` changed since) is removed."""
-    marker = partial / "attempt.json"
+    marker = partial / ATTEMPT_FILE
     try:
         same = json.loads(marker.read_text(encoding="utf-8")).get("parameters") == parameters
     except (OSError, ValueError, AttributeError):
@@ -157,19 +158,17 @@ def run_case(out: str, source: str, case: dict) -> dict:
         fcntl.flock(lock, fcntl.LOCK_EX)  # an earlier attempt of this case is over
         partial.mkdir(exist_ok=True)
         _own_attempt(partial, case["parameters"])
-        cmd = [sys.executable, "-m", "percussion.studies.child", str(os.getpid()), "run", source]
+        cmd = [sys.executable, "-m", "percussion.studies.child", str(os.getpid()), source]
         for item in case["overrides"]:
             cmd += ["--set", item]
-        cmd += ["--out", str(partial), "--quiet"]
-        checkpoint = partial / "checkpoint.npz"
-        resumed = checkpoint.is_file()
+        resumed = (partial / "checkpoint.npz").is_file()
         if resumed:
-            cmd += ["--restart", str(checkpoint)]
+            cmd += ["--restart", "checkpoint.npz"]
         log_path = partial / "run.log"
         start = log_path.stat().st_size if log_path.exists() else 0
         t0 = time.perf_counter()
         with open(log_path, "ab") as log:
-            log.write(f"$ {' '.join(cmd)}\n".encode())
+            log.write(f"$ {shlex.join(cmd)}   # in this folder\n".encode())
             log.flush()
             code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                   cwd=partial, env=child_environment()).returncode
@@ -192,6 +191,7 @@ def run_case(out: str, source: str, case: dict) -> dict:
         }
         if status == "interrupted":  # keep the attempt: the next sweep continues it
             return record
+        (partial / ATTEMPT_FILE).unlink(missing_ok=True)  # a finished case is no attempt
         atomic_write_text(partial / CASE_FILE, json.dumps(record, indent=2) + "\n")
         publish(partial, out_dir / name)
     return record

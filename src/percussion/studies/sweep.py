@@ -36,28 +36,24 @@ Never losing work:
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import json
-import logging
-import os
-import signal
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 from ..api import load
-from ..scenario import ScenarioError
-from ..scenario.settings import SolverSettings
+from ..exit_codes import ExitCode
 from .cases import Case, parse_vary, plan_cases, scenario_source
+from .cluster import NEEDS_DISTRIBUTED, ClusterError, check_scheduler, client, default_workers
 from .display import SweepDisplay
+from .folders import claimed_folder
 from .runner import PARTIAL, record_failure, run_case
 from .table import DONE_STATUSES, case_row, read_case, rows_of, write_table
 
-__all__ = ["sweep", "SweepError", "SweepTable", "NEEDS_DISTRIBUTED", "LOCK_FILE", "default_workers"]
+__all__ = ["sweep", "SweepError", "SweepTable", "NEEDS_DISTRIBUTED", "LOCK_FILE"]
 
-NEEDS_DISTRIBUTED = "percussion sweep needs dask.distributed: pip install 'percussion[sweep]'"
 LOCK_FILE = ".sweep.lock"
 
 
@@ -93,76 +89,18 @@ class SweepTable:
         return self.rows[i]
 
     @property
-    def exit_code(self) -> int:
-        """0 every case converged, 3 some did not converge (results written), 4 some failed."""
-        return 4 if self.failed else 3 if self.not_converged else 0
-
-
-def default_workers() -> int:
-    """One Dask worker per as many cores as a case runs starts in parallel (the default
-    starts of :class:`~percussion.scenario.settings.SolverSettings`: two), at least one."""
-    return max(1, (os.cpu_count() or 1) // len(SolverSettings().starts))
-
-
-@contextmanager
-def folder_lock(out: Path, name: str, refused: Callable[[str], Exception]) -> Iterator[None]:
-    """Hold ``flock`` on ``out/name`` (the file names its holder) while the block runs; when
-    another process holds it, raise ``refused(holder)`` at once. The kernel drops the lock
-    when the process dies, however it dies: a killed run leaves no stale lock."""
-    f = open(out / name, "a+", encoding="utf-8")
-    try:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.seek(0)
-            raise refused(f.read().strip() or "another process") from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"pid {os.getpid()} on {os.uname().nodename}\n")
-        f.flush()
-        yield
-    finally:
-        f.close()  # releases the lock
+    def exit_code(self) -> ExitCode:
+        """``OK`` every case converged, ``NOT_CONVERGED`` some did not (results written),
+        ``SOLVER`` some failed."""
+        return ExitCode.SOLVER if self.failed else ExitCode.NOT_CONVERGED if self.not_converged else ExitCode.OK
 
 
 def _lock(out: Path):
-    return folder_lock(out, LOCK_FILE, lambda holder: SweepError(
-        f"{out}/ is being written by another sweep ({holder}); wait for it to end, or sweep into another --out"
-    ))
-
-
-@contextmanager
-def _client(workers: int, scheduler: str | None) -> Iterator:
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="15s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect ({exc}); is `dask scheduler` running there?") from None
-        with client:
-            yield client
-        return
-    # The worker processes (and the cases' processes they start) inherit an ignored
-    # SIGINT: Ctrl-C at a terminal reaches the whole process group, and only this
-    # process is to handle it (closing the cluster ends the cases; their checkpoints stay).
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
-    try:
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-            silence_logs=logging.ERROR, memory_limit=0,
-        )
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    with cluster, Client(cluster) as client:
-        yield client
-
-
-def _main_thread() -> bool:
-    import threading
-
-    return threading.current_thread() is threading.main_thread()
+    return claimed_folder(
+        out, LOCK_FILE,
+        refused=lambda holder: SweepError(
+            f"{out}/ is being written by another sweep ({holder}); wait for it to end, or sweep into another --out"),
+        error=SweepError)
 
 
 def _identity(parameters) -> str:
@@ -263,17 +201,17 @@ def sweep(
     if workers is not None and workers < 1:
         raise SweepError(f"--workers {workers}: give at least 1")
     workers = workers or default_workers()
+    if scheduler:
+        try:
+            check_scheduler(scheduler)
+        except ClusterError as exc:
+            raise SweepError(str(exc)) from None
     out = Path(out) if out is not None else Path("results") / f"{base.name}-sweep"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise SweepError(f"cannot create the output folder {out}/: {exc}") from None
-    out = out.resolve()
     from .. import __version__
 
     meta = {"scenario": source, "set": overrides, "vary": {v.key: list(v.texts) for v in varies},
             "percussion": __version__}
-    with _lock(out):
+    with _lock(out) as out:
         names, todo, kept, retry, earlier = _sort_out(cases, out)
         keys = _keys([v.key for v in varies], out, [*names, *earlier])
         resumable = sum((out / PARTIAL / c.name / "checkpoint.npz").is_file() for c in todo)
@@ -294,19 +232,19 @@ def sweep(
         records: dict[str, dict] = {}
         try:
             if todo:
-                with _client(workers, scheduler) as client:
-                    slots = sum(client.nthreads().values())
+                with _connect(workers, scheduler) as dask:
+                    slots = sum(dask.nthreads().values())
                     if scheduler and not slots:
                         say(f"the scheduler at {scheduler} has no workers yet; the cases wait for `dask worker {scheduler}`")
                     display = SweepDisplay(progress, len(cases), len(kept))
                     run_id = uuid.uuid4().hex[:8]
                     futures = {
-                        client.submit(run_case, str(out), source, dataclasses.asdict(c),
+                        dask.submit(run_case, str(out), source, dataclasses.asdict(c),
                                       key=f"percussion-case-{c.name}-{run_id}", pure=False): c
                         for c in todo
                     }
                     tasks = {f.key for f in futures}
-                    _collect(client, futures, tasks, out, keys, names, meta, display, records)
+                    _collect(dask, futures, tasks, out, keys, names, meta, display, records)
         except KeyboardInterrupt:
             if display is not None:
                 display.close()
@@ -333,6 +271,15 @@ def sweep(
         not_converged=[r["folder"] for r in mine if r["status"] == "not converged"],
         picture=picture,
     )
+
+
+@contextmanager
+def _connect(workers: int, scheduler: str | None):
+    try:
+        with client(workers, scheduler) as dask:
+            yield dask
+    except ClusterError as exc:
+        raise SweepError(str(exc)) from None
 
 
 def _collect(client, futures: dict, tasks: set, out: Path, keys, names, meta, display: SweepDisplay, records) -> None:

@@ -22,15 +22,16 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ...output.files import atomic_write_text
-from ..calibrate import _cluster
+from ..cluster import NEEDS_DISTRIBUTED, default_workers, scheduler_address
+from ..folders import claimed_folder
 from ..objectivity import run as run_objectivity
-from ..sweep import NEEDS_DISTRIBUTED, SweepError, default_workers, folder_lock, sweep
+from ..sweep import SweepError, sweep
 from ..table import DONE_STATUSES
 from .document import to_html, to_markdown
 from .report import build
 from .results import FULL, QUICK, SCENARIOS, Case, Plan, Results
 
-__all__ = ["reproduce", "ReproduceError", "Reproduction", "LOCK_FILE", "check_out"]
+__all__ = ["reproduce", "ReproduceError", "Reproduction", "LOCK_FILE"]
 
 LOCK_FILE = ".reproduce.lock"
 
@@ -46,19 +47,6 @@ class Reproduction:
 
     def __init__(self, out: Path, files: dict, results: Results, claims: list[dict], exit_code: int):
         self.out, self.files, self.results, self.claims, self.exit_code = out, files, results, claims, exit_code
-
-
-def check_out(out: Path) -> Path:
-    """``out`` created if needed, and writable; :class:`ReproduceError` otherwise."""
-    if out.exists() and not out.is_dir():
-        raise ReproduceError(f"--out {out}: it exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ReproduceError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ReproduceError(f"--out {out}: the folder is not writable")
-    return out.resolve()
 
 
 def _machine() -> str:
@@ -139,20 +127,21 @@ def reproduce(quick: bool = False, out: str | Path | None = None, workers: int |
         import distributed  # noqa: F401
     except ImportError:
         raise ReproduceError(NEEDS_DISTRIBUTED.replace("sweep", "reproduce")) from None
-    out = check_out(Path(out) if out is not None else Path("results") / "reproduction")
+    out = Path(out) if out is not None else Path("results") / "reproduction"
+    command = command or ("percussion reproduce" + (" --quick" if quick else "") + f" --out {out}"
+                          + (f" --workers {workers}" if workers else ""))
     workers = workers or default_workers()
-    command = command or ("percussion reproduce" + (" --quick" if quick else "") + f" --out {out}")
     t0, started = time.perf_counter(), time.strftime("%Y-%m-%d %H:%M")
-    runs = out / "runs"
     sets = list(plan.sets)
     results = Results(plan)
     tables = []
     refused = lambda holder: ReproduceError(  # noqa: E731
         f"{out}/ is being written by another reproduce ({holder}); wait for it to end, or use another --out")
-    with folder_lock(out, LOCK_FILE, refused):
+    with claimed_folder(out, LOCK_FILE, refused, ReproduceError) as out:
+        runs = out / "runs"
         say(f"reproduce ({plan.name}) into {out}/: {plan.describe()}")
         try:
-            with _cluster(workers, None) as address:
+            with scheduler_address(workers, None) as address:
                 common = dict(workers=workers, scheduler=address, progress=progress, say=say)
                 for bar in ("heavy", "light"):
                     for p in ("printed", "calibrated"):
