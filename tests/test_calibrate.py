@@ -297,6 +297,50 @@ def test_the_same_command_resumes_and_a_killed_trial_is_run_again(study):
     assert {n: float(r[4][n]) for n in PARAMETERS} == pytest.approx(killed.params)
     assert r[4]["folder"] == r[0]["folder"] and case.stat().st_mtime_ns == stamp   # not solved again
     assert r[4]["score"] == r[0]["score"]
+    # a third command that draws: it continues the sampler, it does not start it again (which
+    # drew trial 2's point once more, its folder done, in a second)
+    assert main(["calibrate", "--trials", "6", "--out", str(study), *TINY]) == 0
+    r = rows(study)
+    assert [x["state"] for x in r] == ["COMPLETE", "COMPLETE", "COMPLETE", "FAIL", "COMPLETE", "COMPLETE", "COMPLETE"]
+    drawn = [x for x in r if x["state"] == "COMPLETE" and not x["retry_of"]]
+    points = [tuple(float(x[n]) for n in PARAMETERS) for x in drawn]
+    assert len(set(points)) == len(points) == 6, points    # never a completed point again
+    assert len({x["folder"] for x in drawn}) == 6
+    for x in r[5:]:  # each new trial solved its own cases
+        heavy = study / x["folder"] / "heavy" / "velocity=0.0,-12500.0"
+        assert json.loads((heavy / "case.json").read_text())["status"] in ("converged", "not converged")
+
+
+def test_the_sampler_draws_the_same_trials_whichever_command_runs_them(tmp_path):
+    """The study's sampler for trial n depends on the seed and n: a study run by four
+    commands (storage reloaded, a new sampler each time) draws exactly the points of the
+    same study run by one, through the random start-up trials and TPE's modelled ones."""
+    import math
+
+    import optuna
+
+    from percussion.studies.calibrate import N_STARTUP_TRIALS, PARAMETERS, sampler
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+    def objective(trial):
+        x = [math.log10(trial.suggest_float(n, lo, hi, log=True)) for n, (_, _, lo, hi) in PARAMETERS.items()]
+        return -sum((v - 1.0) ** 2 for v in x)
+
+    n = N_STARTUP_TRIALS + 4
+    one = optuna.create_study(sampler=sampler(0), direction="maximize")
+    one.optimize(objective, n_trials=n)
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    for upto in (2, 3, N_STARTUP_TRIALS + 1, n):
+        study = optuna.create_study(study_name="s", storage=url, sampler=sampler(0), direction="maximize",
+                                    load_if_exists=True)
+        study.optimize(objective, n_trials=upto - len(study.trials))
+    assert [t.params for t in study.trials] == [t.params for t in one.trials]
+    points = {tuple(t.params.values()) for t in one.trials}
+    assert len(points) == n
+    other = optuna.create_study(sampler=sampler(1), direction="maximize")
+    other.optimize(objective, n_trials=2)
+    assert other.trials[0].params != one.trials[0].params  # the seed matters
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -309,12 +353,64 @@ def test_the_same_command_resumes_and_a_killed_trial_is_run_again(study):
     (["--set", "solver.moves=-3"], "solver.moves"),
     (["--velocities", "fast"], "--velocities 'fast'"),
     (["--velocities", "-3"], "velocity -3.0"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1: cannot connect (Connection refused)"),
 ])
 def test_bad_options_exit_2_with_a_message(tmp_path, capsys, argv, needle):
     assert main(["calibrate", "--out", str(tmp_path / "c"), "--quiet", *argv]) == 2
     err = capsys.readouterr().err
-    assert needle in err and "Traceback" not in err
-    assert not (tmp_path / "c" / "trials").exists()
+    assert needle in err and "Traceback" not in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []  # no folder, no lock, no study left behind
+
+
+def test_a_bad_storage_into_an_existing_folder_leaves_it_as_it_was(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["calibrate", "--out", str(tmp_path), "--quiet", "--storage", "nosuchdb://x/y"]) == 2
+    assert "--storage nosuchdb://x/y: cannot open it" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_the_history_legend_covers_no_trial_name(tmp_path):
+    from percussion.studies.calibrate import history_figure, plot_history
+
+    two = [{"number": 0, "state": "COMPLETE", "score": 0.0, "enqueued": "printed"},
+           {"number": 1, "state": "COMPLETE", "score": 0.0, "enqueued": "earlier search"}]
+    many = two + [{"number": i, "state": "COMPLETE", "score": min(1.0, 0.1 * i), "enqueued": None}
+                  for i in range(2, 12)] + [{"number": 12, "state": "FAIL", "score": None}]
+    for rows in (two, many, [{**two[0], "score": 1.0}]):
+        fig = history_figure(rows)
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        ax = fig.axes[0]
+        legend = ax.get_legend().get_window_extent(renderer)
+        frame = ax.get_window_extent(renderer)
+        names = [t for t in ax.texts if t.get_text() in ("printed", "earlier search")]
+        assert len(names) == sum(1 for r in rows if r.get("enqueued"))
+        for t in names:
+            box = t.get_window_extent(renderer)
+            assert not box.overlaps(legend), t.get_text()
+            assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1, t.get_text()
+        assert not legend.overlaps(frame)
+    assert plot_history(two, tmp_path / "history.png").stat().st_size > 5_000
+    assert history_figure([{"number": 0, "state": "FAIL", "score": None}]) is None
+
+
+def test_the_help_names_every_file_and_the_default_workers(capsys, monkeypatch):
+    import os
+
+    from percussion.studies.cluster import default_workers
+
+    for command in ("calibrate", "sweep"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "(default: one per two cores, at least 1)" in text
+        if command == "calibrate":
+            for name in ("study.db", "trials.csv", "best.json", "history.png", "importance.json"):
+                assert f" {name} " in text, name
+    monkeypatch.setattr(os, "cpu_count", lambda: 16)
+    assert default_workers() == 8  # what the help says
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    assert default_workers() == 1
 
 
 def test_without_optuna_the_command_says_how_to_install_it(tmp_path, capsys, monkeypatch):

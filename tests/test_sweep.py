@@ -94,8 +94,28 @@ def test_three_case_sweep_writes_three_folders_and_three_rows(three):
     assert data["units"]["objective"] == "N*mm per mm of depth"
     assert data["units"]["obstacle0_normal_velocity"] == "mm/s"
     assert (out / "regime_map.png").stat().st_size > 10_000
-    # no attempt left behind
+    # no attempt left behind, and a finished case holds no trace of having been one
     assert [p.name for p in (out / PARTIAL).iterdir() if p.is_dir()] == []
+    for name in NAMES:
+        assert not (out / name / "attempt.json").exists()
+        log = (out / name / "run.log").read_text()
+        assert PARTIAL not in log and str(out) not in log, log
+        assert "results in ./" in log  # the run's own line: its output folder is the case folder
+
+
+def test_the_regime_strip_names_the_unit_of_the_varied_key(three):
+    from percussion.studies.regime_map import grid_figure, key_label, strip_figure
+
+    out, table, _ = three
+    fig = strip_figure(out, table.rows, "before.velocity", "title")
+    texts = [t.get_text() for t in fig.texts]
+    assert "before.velocity (mm/s)" in texts
+    grid = grid_figure([{**r, "material.rho": 3e-5} for r in table.rows], ["before.velocity", "material.rho"], "t")
+    ax = grid.axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("before.velocity (mm/s)", "material.rho (N*s^2/mm^4)")
+    assert key_label("obstacles.lambda_s") == "obstacles.lambda_s (N*s^2/mm^3)"
+    assert key_label("obstacles[1].gap") == "obstacles[1].gap (mm)"
+    assert key_label("mesh.nx") == "mesh.nx" and key_label("solver.moves") == "solver.moves"  # counts: no unit
 
 
 def test_table_values_are_those_of_the_summaries(three):
@@ -395,6 +415,25 @@ def test_regime_grid_and_order():
     assert text == [["×", ""], ["1 nc", "3"]]
 
 
+def test_the_live_display_keeps_the_last_cases_name_whole_at_80_columns():
+    from rich.console import Console
+
+    from percussion.studies.display import SweepDisplay
+
+    name = "velocity=0.0,-12500.0,rho=3e-05"
+    d = SweepDisplay(None, total=12, reused=3)
+    d.update(running=2, slots=2)
+    d.finished({"name": name, "status": "converged", "wall_time_s": 12.3},
+               {"n_fragments": 7, "regime": "fragmented", "objective": 3.9e9})
+    stream = io.StringIO()
+    Console(file=stream, width=80).print(d)
+    shown = stream.getvalue().splitlines()
+    assert all(len(line) <= 80 for line in shown)
+    assert shown[0].startswith("sweep: 4/12 done (3 from before), 1 running, 0 failed, ")
+    assert shown[1].startswith(f"last: {name}: converged, 7 piece(s), fragmented")
+    assert "".join(shown[1:]).endswith("12.3 s") and "…" not in stream.getvalue()
+
+
 def test_progress_lines_count_cases_and_estimate_the_rest():
     from percussion.studies.display import SweepDisplay, duration
 
@@ -499,3 +538,161 @@ def test_a_case_runs_without_the_dask_workers_allocator_setting(tmp_path, monkey
     thread.join(60)
     assert environ.get("PERCUSSION_TEST_SENTINEL") == "kept"
     assert "MALLOC_TRIM_THRESHOLD_" not in environ
+
+
+# ------------------------------------------------------------ refused input leaves nothing
+
+
+def test_an_out_that_is_a_file_is_refused_by_name(tmp_path, capsys):
+    afile = tmp_path / "table.csv"
+    afile.write_text("x")
+    code = main(["sweep", "falling-bar", "--vary", THREE, *SET_ARGS, "--out", str(afile)])
+    err = capsys.readouterr().err
+    assert code == 2 and err == f"percussion: error: --out {afile}: it exists and is not a folder\n"
+    code = main(["sweep", "falling-bar", "--vary", THREE, *SET_ARGS, "--out", str(afile / "sub")])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--out {afile / 'sub'}: {afile} exists and is not a folder" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table.csv"] and afile.read_text() == "x"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("address, needle", [
+    (None, "cannot connect (Connection refused); is `dask scheduler` running there?"),
+    ("nonsense", "not a scheduler address"),
+    ("foo://127.0.0.1:8786", "unknown address scheme 'foo'"),
+    ("tcp://127.0.0.1", "not a scheduler address"),
+])
+def test_a_bad_scheduler_is_refused_at_once_and_leaves_no_folder(tmp_path, capsys, address, needle):
+    address = address or f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
+    out = tmp_path / "new" / "sweep"
+    t0 = time.perf_counter()
+    code = main(["sweep", "falling-bar", "--vary", THREE, *SET_ARGS, "--scheduler", address, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert time.perf_counter() - t0 < 5.0
+    assert code == 2 and err.startswith(f"percussion: error: --scheduler {address}: ") and needle in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_refused_command_removes_only_what_it_created(tmp_path):
+    from percussion.studies.folders import claimed_folder
+
+    def refused(holder):
+        return ValueError(f"busy: {holder}")
+
+    out = tmp_path / "a" / "b"
+    with pytest.raises(KeyError):
+        with claimed_folder(out, ".lock", refused, ValueError) as held:
+            assert held == out.resolve() and (out / ".lock").is_file()
+            raise KeyError("refused inside")
+    assert list(tmp_path.iterdir()) == []  # a/, a/b/ and the lock: all this call made
+    # an existing folder stays, with what it held; a folder that got content stays whole
+    (tmp_path / "kept").mkdir()
+    (tmp_path / "kept" / "mine.txt").write_text("x")
+    with pytest.raises(KeyError):
+        with claimed_folder(tmp_path / "kept" / "new", ".lock", refused, ValueError) as held:
+            (held / "result.csv").write_text("written")
+            raise KeyError("after writing")
+    assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["mine.txt", "new"]
+    assert sorted(p.name for p in (tmp_path / "kept" / "new").iterdir()) == [".lock", "result.csv"]
+    # a folder held by another command: refused, nothing removed
+    from conftest import held_lock
+
+    with held_lock(tmp_path / "kept" / "new" / ".lock"):
+        (tmp_path / "kept" / "new" / "result.csv").unlink()
+        with pytest.raises(ValueError, match="busy: pid 1 on elsewhere"):
+            with claimed_folder(tmp_path / "kept" / "new", ".lock", refused, ValueError):
+                pass
+    assert (tmp_path / "kept" / "new" / ".lock").is_file()
+
+
+# ------------------------------------------------------ a real scheduler and its workers
+
+
+def _dask(*args, log):
+    return subprocess.Popen([sys.executable, "-m", "dask", *args], stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def test_a_sweep_on_a_dask_scheduler_and_workers_survives_a_worker_killed_mid_case(tmp_path):
+    """``dask scheduler`` and two ``dask worker`` processes (no nanny: the worker process
+    is the command) on the loopback, as a user starts them; the sweep given
+    ``--scheduler``. One worker is killed (SIGKILL) while its case is solving, after the
+    case wrote a checkpoint: the case's process dies with it, the scheduler gives the case
+    to the other worker, which continues it from the checkpoint; every case converges."""
+    import psutil
+
+    info = tmp_path / "scheduler.json"
+    log = open(tmp_path / "dask.log", "wb")
+    procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                   str(info), log=log)]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.is_file() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        for _ in range(2):
+            procs.append(_dask("worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                               "--memory-limit", "0", log=log))
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            workers = {w["pid"]: a for a, w in client.scheduler_info()["workers"].items()}
+        out = tmp_path / "remote"
+        vary = "before.velocity=[0,-6250];[0,-12500]"
+        cmd = [sys.executable, "-m", "percussion.cli", "sweep", "falling-bar", "--vary", vary, *SET_ARGS,
+               "--set", "mesh.nx=200", "--scheduler", address, "--out", str(out), "--progress"]
+        sweep_proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        killed = None
+        deadline = time.monotonic() + 120
+        while killed is None and time.monotonic() < deadline and sweep_proc.poll() is None:
+            time.sleep(0.05)
+            for p in procs[1:]:
+                try:
+                    children = psutil.Process(p.pid).children()
+                except psutil.Error:
+                    continue
+                child = next((c for c in children if "percussion.studies.child" in " ".join(c.cmdline())), None)
+                if child is None:
+                    continue
+                try:
+                    attempt = Path(child.cwd())  # the case's attempt folder, OUT/.partial/<case>/
+                except psutil.Error:
+                    continue
+                case = attempt.name
+                if (attempt / "checkpoint.npz").is_file():
+                    os.kill(p.pid, signal.SIGKILL)
+                    killed = (p, child, case)
+                    break
+        assert killed is not None, "no case was caught solving"
+        worker, child, case = killed
+        assert psutil.wait_procs([child], timeout=10)[1] == [], "the case's process outlived its worker"
+        stdout, stderr = sweep_proc.communicate(timeout=240)
+        assert sweep_proc.returncode == 0, stderr
+        rows = {r["case"]: r for r in json.loads((out / "sweep.json").read_text())["cases"]}
+        assert sorted(rows) == ["velocity=0,-12500", "velocity=0,-6250"]
+        assert all(r["status"] == "converged" for r in rows.values())
+        record = json.loads((out / case / "case.json").read_text())
+        survivor = next(a for pid, a in workers.items() if pid != worker.pid)
+        assert record["worker"] == survivor and record["resumed"] is True
+        assert {r["worker"] for r in rows.values()} <= set(workers.values())
+        assert "2 case(s): 2 run now" in stdout
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        log.close()

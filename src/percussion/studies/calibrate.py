@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ..output.files import atomic_write_text
+from ..output.files import atomic_path, atomic_write_text
 from .claims import CLAIMS, HEAVY_VELOCITIES, LIGHT_VELOCITIES, MET, score
 from .cluster import NEEDS_DISTRIBUTED, ClusterError, check_scheduler, default_workers, scheduler_address
 from .folders import claimed_folder
@@ -338,16 +338,29 @@ def sensitivity(study) -> dict:
 
 
 def plot_history(rows: list[dict], path: Path) -> Path | None:
-    """Each completed trial's score and the best so far, against the trial number."""
+    """``history.png``: :func:`history_figure` of ``rows`` (None without a completed trial)."""
+    fig = history_figure(rows)
+    if fig is None:
+        return None
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    return path
+
+
+def history_figure(rows: list[dict]):
+    """Each completed trial's score and the best so far, against the trial number; the
+    enqueued trials named beside their point (towards the middle of the plot, so that
+    the names stay inside it); the legend above the plot, clear of the points."""
     done = [r for r in rows if r["state"] == "COMPLETE"]
     if not done:
         return None
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=100)
+    fig = Figure(figsize=(7, 3.4), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     n = [r["number"] for r in done]
     v = [r["score"] for r in done]
     best, run = [], -1.0
@@ -356,17 +369,21 @@ def plot_history(rows: list[dict], path: Path) -> Path | None:
         best.append(run)
     ax.plot(n, v, "o", ms=3, color="0.5", label="trial")
     ax.step(n, best, where="post", color="C0", label="best so far")
+    middle = (min(n) + max(n)) / 2
     for r in done:
         if r.get("enqueued"):
-            ax.annotate(r["enqueued"], (r["number"], r["score"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+            right = r["number"] <= middle
+            high = r["score"] > 0.8
+            ax.annotate(r["enqueued"], (r["number"], r["score"]), fontsize=7, textcoords="offset points",
+                        xytext=(4 if right else -4, -4 if high else 4), ha="left" if right else "right",
+                        va="top" if high else "bottom")
     ax.set_xlabel("trial")
     ax.set_ylabel(f"score (mean of {len(CLAIMS)} claims)")
-    ax.set_ylim(0, 1)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    ax.set_ylim(-0.03, 1.03)  # the points at 0 and 1 clear of the frame
+    ax.set_xlim(min(n) - 0.5, max(n) + 0.5)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    return fig
 
 
 def calibrate(

@@ -1,10 +1,11 @@
 """What a sweep shows while it runs, on stderr: one live line (``rich``) on a terminal,
 or one log line per finished case (``--progress``, and off a terminal), or nothing.
 
-The live line: cases done (of them reused from earlier sweeps), running, failed, the
-elapsed time and an estimate of the time left (the mean wall time of the cases this
-sweep ran, times the cases left, over the number of Dask worker threads), and the last
-finished case."""
+The live display: one line of the cases done (of them reused from earlier sweeps),
+running, failed, the elapsed time and an estimate of the time left (the mean wall time
+of the cases this sweep ran, times the cases left, over the number of Dask worker
+threads), cut to the terminal's width; under it the last finished case, its name first,
+wrapped rather than cut."""
 
 from __future__ import annotations
 
@@ -60,18 +61,26 @@ class SweepDisplay:
         return max(base - (time.perf_counter() - self._t_event), 0.0)
 
     def line(self) -> str:
+        """The display as one line of text: :meth:`counts` and the last finished case."""
+        return self.counts() + (f"  |  last: {self.last}" if self.last else "")
+
+    def counts(self) -> str:
+        """The first line of the live display: the counts and the times."""
         elapsed = time.perf_counter() - self.t0
         est = self.estimate()
         left = "" if est is None else f", about {duration(est)} left"
         reused = f" ({self.reused} from before)" if self.reused else ""
-        text = (f"sweep: {self.done}/{self.total} done{reused}, {self.running} running, {self.failed} failed, "
+        return (f"sweep: {self.done}/{self.total} done{reused}, {self.running} running, {self.failed} failed, "
                 f"{duration(elapsed)}{left}")
-        return text + (f"  |  last: {self.last}" if self.last else "")
 
     def __rich__(self):
+        from rich.console import Group
         from rich.text import Text
 
-        return Text(self.line(), no_wrap=True, overflow="ellipsis")
+        head = Text(self.counts(), no_wrap=True, overflow="ellipsis")
+        if not self.last:
+            return head
+        return Group(head, Text(f"last: {self.last}", overflow="fold"))
 
     def update(self, running: int, slots: int) -> None:
         self.running, self.slots = running, max(1, slots)

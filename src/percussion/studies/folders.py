@@ -6,7 +6,7 @@ when the command refuses to run.
 into the same folder is refused at once; the kernel drops the lock when the process
 dies, however it dies, so a killed command leaves no stale lock), and, when the command
 stops with an error before it wrote anything, removes what it created: the lock file and
-the folders it made. Refused input leaves nothing behind.
+the folders it made. Refused input leaves the file system as it was.
 """
 
 from __future__ import annotations
@@ -69,19 +69,19 @@ def claimed_folder(out: Path, lock: str, refused: Callable[[str], Exception],
                    error: Callable[[str], Exception]) -> Iterator[Path]:
     """``out`` created (:func:`make_folder`, refusals as ``error``) and held
     (:func:`folder_lock` on ``out/lock``, ``refused(holder)`` when another command holds
-    it) while the block runs; yields its resolved path. When the block raises and the
-    folder then holds nothing but the lock file this call created, the lock file and the
-    folders this call created are removed."""
+    it) while the block runs; yields its resolved path. When the block raises having
+    written nothing into the folder, the lock file (if this call created it) and the
+    folders this call created are removed: the folder is left as it was."""
     out = Path(out)
     created = make_folder(out, error)
+    before = {p.name for p in out.iterdir()}
     lock_path = out / lock
-    new_lock = not lock_path.exists()
     try:
         with folder_lock(out, lock, refused):
             yield out.resolve()
     except BaseException:
-        if new_lock and {p.name for p in out.iterdir()} == {lock}:
-            lock_path.unlink(missing_ok=True)
+        if lock not in before and {p.name for p in out.iterdir()} == before | {lock}:
+            lock_path.unlink(missing_ok=True)  # the command wrote nothing: leave no trace of it
         for p in reversed(created):
             try:
                 p.rmdir()  # only when empty

@@ -31,7 +31,8 @@ from ..output.plots import DAMAGE_LABEL
 from ..output.vtu import read_vtu
 from .table import DONE_STATUSES
 
-__all__ = ["order_key", "regime_map", "strip", "grid", "grid_cells", "REGIME_COLOURS"]
+__all__ = ["order_key", "key_label", "regime_map", "strip", "strip_figure", "grid", "grid_figure", "grid_cells",
+           "REGIME_COLOURS"]
 
 DPI = 150
 REGIME_COLOURS = {
@@ -55,6 +56,20 @@ def order_key(value: Any):
     return (2, 0.0, (str(value),))
 
 
+def key_label(key: str) -> str:
+    """A varied key as the picture names it: with its unit (``before.velocity (mm/s)``,
+    from :data:`percussion.output.units.UNITS`; an obstacle's index as ``[]``), bare when
+    it has none or is a pure number."""
+    import re
+
+    from ..output.units import unit_of
+
+    unit = unit_of("parameters." + re.sub(r"\[\d+\]", "[]", key))
+    if unit is None and key.startswith("obstacles."):  # obstacles.lambda_s: every obstacle's
+        unit = unit_of("parameters.obstacles[]." + key.removeprefix("obstacles."))
+    return key if unit in (None, "1") else f"{key} ({unit})"
+
+
 def _label(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
@@ -75,7 +90,13 @@ def _save(fig: Figure, path: Path) -> Path:
 
 def strip(path: str | Path, out: str | Path, rows: Sequence[dict], key: str, title: str) -> Path:
     """The strip of damage fields of ``rows`` (cases in ``out``) ordered by ``key``."""
-    out, path = Path(out), Path(path)
+    return _save(strip_figure(out, rows, key, title), Path(path))
+
+
+def strip_figure(out: str | Path, rows: Sequence[dict], key: str, title: str) -> Figure:
+    """The figure of :func:`strip`: one axes per case, the values on the left under the
+    key's :func:`key_label`."""
+    out = Path(out)
     rows = sorted(rows, key=lambda r: order_key(r.get(key)))
     fields = []
     for r in rows:
@@ -122,11 +143,11 @@ def strip(path: str | Path, out: str | Path, rows: Sequence[dict], key: str, tit
         nc = ("" if r.get("converged") else ", not converged") + (", count uncertain" if r.get("uncertain") else "")
         ax.text(1.02, 0.5, f"{r.get('n_fragments')} piece(s), {r.get('regime')}{nc}", transform=ax.transAxes,
                 ha="left", va="center", fontsize=9)
-    fig.text(left / width / 2, 1 - 0.4 / height, key, ha="center", va="top", fontsize=9, style="italic")
+    fig.text(left / width / 2, 1 - 0.4 / height, key_label(key), ha="center", va="top", fontsize=9, style="italic")
     if mappable is not None:
         cax = fig.add_axes(((left + plot_w * 0.25) / width, 0.28 / height, plot_w * 0.5 / width, 0.12 / height))
         fig.colorbar(mappable, cax=cax, orientation="horizontal", label=DAMAGE_LABEL)
-    return _save(fig, path)
+    return fig
 
 
 def grid_cells(rows: Sequence[dict], keys: Sequence[str]) -> tuple[list, list, list[list[str]], list[list[str]]]:
@@ -155,6 +176,11 @@ def grid_cells(rows: Sequence[dict], keys: Sequence[str]) -> tuple[list, list, l
 
 def grid(path: str | Path, rows: Sequence[dict], keys: Sequence[str], title: str) -> Path:
     """The grid of regimes over two varied keys."""
+    return _save(grid_figure(rows, keys, title), Path(path))
+
+
+def grid_figure(rows: Sequence[dict], keys: Sequence[str], title: str) -> Figure:
+    """The figure of :func:`grid`, its axes named by the keys' :func:`key_label`."""
     xs, ys, regime, text = grid_cells(rows, keys)
     names = list(REGIME_COLOURS)
     codes = np.array([[names.index(g) for g in line] for line in regime], dtype=float)
@@ -171,13 +197,13 @@ def grid(path: str | Path, rows: Sequence[dict], keys: Sequence[str], title: str
             ax.text(j, i, text[i][j], ha="center", va="center", fontsize=10)
     ax.set_xticks(range(len(xs)), [_label(v) for v in xs], rotation=30 if len(xs) > 4 else 0)
     ax.set_yticks(range(len(ys)), [_label(v) for v in ys])
-    ax.set_xlabel(keys[0])
-    ax.set_ylabel(keys[1])
+    ax.set_xlabel(key_label(keys[0]))
+    ax.set_ylabel(key_label(keys[1]))
     ax.set_title(title + "\n(number: pieces; × failed; nc not converged)", fontsize=10)
     present = {g for line in regime for g in line}
     ax.legend(handles=[Patch(facecolor=REGIME_COLOURS[k], edgecolor="k", label=k) for k in names if k in present],
               loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    return _save(fig, Path(path))
+    return fig
 
 
 def regime_map(path: str | Path, out: str | Path, rows: Sequence[dict], keys: Sequence[str], scenario: str) -> Path | None:
