@@ -376,7 +376,8 @@ def test_the_history_legend_covers_no_trial_name(tmp_path):
            {"number": 1, "state": "COMPLETE", "score": 0.0, "enqueued": "earlier search"}]
     many = two + [{"number": i, "state": "COMPLETE", "score": min(1.0, 0.1 * i), "enqueued": None}
                   for i in range(2, 12)] + [{"number": 12, "state": "FAIL", "score": None}]
-    for rows in (two, many, [{**two[0], "score": 1.0}]):
+    retried_last = many[:11] + [{**many[11], "enqueued": "earlier search"}]  # a named point at the right end
+    for rows in (two, many, retried_last, [{**two[0], "score": 1.0}]):
         fig = history_figure(rows)
         fig.canvas.draw()
         renderer = fig.canvas.get_renderer()

@@ -605,12 +605,13 @@ def test_a_refused_command_removes_only_what_it_created(tmp_path):
     # a folder held by another command: refused, nothing removed
     from conftest import held_lock
 
-    with held_lock(tmp_path / "kept" / "new" / ".lock"):
-        (tmp_path / "kept" / "new" / "result.csv").unlink()
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    with held_lock(busy / ".lock"):
         with pytest.raises(ValueError, match="busy: pid 1 on elsewhere"):
-            with claimed_folder(tmp_path / "kept" / "new", ".lock", refused, ValueError):
+            with claimed_folder(busy, ".lock", refused, ValueError):
                 pass
-    assert (tmp_path / "kept" / "new" / ".lock").is_file()
+    assert sorted(p.name for p in busy.iterdir()) == [".lock"]
 
 
 # ------------------------------------------------------ a real scheduler and its workers
@@ -645,7 +646,7 @@ def test_a_sweep_on_a_dask_scheduler_and_workers_survives_a_worker_killed_mid_ca
 
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
-            workers = {w["pid"]: a for a, w in client.scheduler_info()["workers"].items()}
+            workers = {pid: a for a, pid in client.run(os.getpid).items()}
         out = tmp_path / "remote"
         vary = "before.velocity=[0,-6250];[0,-12500]"
         cmd = [sys.executable, "-m", "percussion.cli", "sweep", "falling-bar", "--vary", vary, *SET_ARGS,

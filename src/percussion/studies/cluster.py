@@ -79,8 +79,10 @@ def local_cluster(workers: int):
 
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
     try:
+        # no dashboard; the scheduler's own HTTP routes on a free port (not 8787, which may be taken)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR, memory_limit=0)
+                               scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR,
+                               memory_limit=0)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
