@@ -425,13 +425,12 @@ def test_the_live_display_keeps_the_last_cases_name_whole_at_80_columns():
     d.update(running=2, slots=2)
     d.finished({"name": name, "status": "converged", "wall_time_s": 12.3},
                {"n_fragments": 7, "regime": "fragmented", "objective": 3.9e9})
-    stream = io.StringIO()
-    Console(file=stream, width=80).print(d)
-    shown = stream.getvalue().splitlines()
+    console = Console(file=io.StringIO(), width=80, soft_wrap=False)  # as the live display renders it
+    shown = ["".join(s.text for s in line) for line in console.render_lines(d, console.options, pad=False)]
     assert all(len(line) <= 80 for line in shown)
     assert shown[0].startswith("sweep: 4/12 done (3 from before), 1 running, 0 failed, ")
     assert shown[1].startswith(f"last: {name}: converged, 7 piece(s), fragmented")
-    assert "".join(shown[1:]).endswith("12.3 s") and "…" not in stream.getvalue()
+    assert "".join(shown[1:]).endswith("12.3 s") and "…" not in "".join(shown)
 
 
 def test_progress_lines_count_cases_and_estimate_the_rest():
