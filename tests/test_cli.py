@@ -130,3 +130,69 @@ def test_show_output_is_a_loadable_scenario(tmp_path, capsys):
     path = tmp_path / "copy.toml"
     path.write_text(capsys.readouterr().out)
     assert to_dict(load(path)) == to_dict(load("falling-bar"))
+
+
+def test_a_sweep_case_runs_what_percussion_run_runs(tmp_path):
+    """The child process of a sweep case (``percussion.studies.child``, run in its case
+    folder) and ``percussion run`` call one function: the same files, the same summary,
+    the same lines (but the folder's name and the time)."""
+    import os
+    import re
+    import subprocess
+    import sys
+
+    (tmp_path / "tiny.toml").write_text(TINY)
+    sets = ["--set", "solver.q_path=[1.01]"]
+    command = subprocess.run([sys.executable, "-m", "percussion.cli", "run", str(tmp_path / "tiny.toml"), *sets,
+                              "--out", str(tmp_path / "run"), "--quiet"], capture_output=True, text=True, timeout=300)
+    (tmp_path / "case").mkdir()
+    case = subprocess.run([sys.executable, "-m", "percussion.studies.child", str(os.getpid()),
+                           str(tmp_path / "tiny.toml"), *sets], cwd=tmp_path / "case", capture_output=True,
+                          text=True, timeout=300)
+    assert command.returncode == case.returncode == 0, (command.stderr, case.stderr)
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == sorted(p.name for p in (tmp_path / "case").iterdir())
+    a, b = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("run", "case"))
+    assert a["objective"] == b["objective"] and a["parameters"] == b["parameters"] and a["n_fragments"] == b["n_fragments"]
+
+    def same(text, folder):
+        return re.sub(r"in \d+\.\d s", "in T s", text.replace(f"results in {folder}/", "results in OUT/"))
+
+    assert same(command.stdout, str(tmp_path / "run")) == same(case.stdout, ".")
+    assert command.stdout.startswith("percussion: tiny-bar: J = ") and command.stderr == case.stderr
+
+
+def test_no_module_below_the_command_line_imports_it():
+    """The layers' arrows run downwards: the command line (``percussion.cli``) imports the
+    rest; nothing imports it (a sweep case's child process runs ``percussion.api.run``)."""
+    import ast
+    from pathlib import Path
+
+    import percussion
+
+    root = Path(percussion.__file__).parent
+    climbing = []
+    for path in sorted(root.rglob("*.py")):
+        if path.name in ("cli.py", "__main__.py") and path.parent == root:
+            continue
+        package = ".".join(("percussion", *path.relative_to(root).with_suffix("").parts[:-1]))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1] if node.level else []
+                module = ".".join([*base, node.module] if node.module else base)
+                names = [module] + [f"{module}.{a.name}" for a in node.names]
+            if any(n == "percussion.cli" or n.startswith("percussion.cli.") for n in names):
+                climbing.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert climbing == []
+
+
+def test_the_exit_codes_are_the_documented_ones():
+    from percussion.exit_codes import ExitCode
+    from percussion.studies.runner import status_of
+
+    assert {c.name: int(c) for c in ExitCode} == {"OK": 0, "INPUT": 2, "NOT_CONVERGED": 3, "SOLVER": 4,
+                                                  "INTERRUPTED": 130}
+    assert [status_of(int(c)) for c in ExitCode] == ["converged", "failed", "not converged", "failed", "interrupted"]

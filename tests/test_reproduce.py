@@ -340,9 +340,26 @@ def test_bad_out_is_refused_without_a_traceback(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "error: --out" in err and "not a folder" in err and "Traceback" not in err
     assert main(["reproduce", "--out", str(afile / "sub"), "--quiet"]) == 2
-    assert "cannot create the folder" in capsys.readouterr().err
+    assert f"--out {afile / 'sub'}: {afile} exists and is not a folder" in capsys.readouterr().err
     assert main(["reproduce", "--workers", "0", "--out", str(tmp_path / "r"), "--quiet"]) == 2
     assert "--workers 0" in capsys.readouterr().err
+
+
+def test_run_json_records_the_command_as_given(tmp_path, monkeypatch, capsys):
+    import percussion.studies.reproduction as reproduction
+
+    seen = {}
+
+    def fake(quick, out, workers=None, progress=None, say=None, command=None):
+        seen.update(quick=quick, out=out, workers=workers, command=command)
+        raise reproduction.ReproduceError("stop here")
+
+    monkeypatch.setattr(reproduction, "reproduce", fake)
+    out = tmp_path / "my results"
+    assert main(["reproduce", "--quick", "--out", str(out), "--workers", "3", "--quiet"]) == 2
+    assert seen == {"quick": True, "out": str(out), "workers": 3,
+                    "command": f"percussion reproduce --quick --out '{out}' --workers 3 --quiet"}
+    assert capsys.readouterr().err == "percussion: error: stop here\n"
 
 
 TINY = Plan("tiny", bar_size=100.0, heavy_velocities=(1.5625, 12.5), light_velocities=(), objectivity_sizes=(100.0, 50.0),
@@ -354,6 +371,7 @@ def test_small_reproduction_end_to_end_and_again(tmp_path):
     r = reproduce(out=out, workers=1, plan=TINY)
     assert r.exit_code in (0, 3)
     t = r.results.timing
+    assert t["command"] == f"percussion reproduce --out {out} --workers 1" and t["workers"] == 1
     assert t["ran"] == 10 and t["kept"] == 0  # 2 speeds x 2 sets, 2 sizes x 2 sets, the ring, the slab
     md, page = (out / "report.md").read_text(), (out / "report.html").read_text()
     assert "## 6. Every claim of SPEC §5" in md and "6. Every claim of SPEC §5" in page
