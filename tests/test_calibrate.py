@@ -304,8 +304,9 @@ def test_the_same_command_resumes_and_a_killed_trial_is_run_again(study):
     assert [x["state"] for x in r] == ["COMPLETE", "COMPLETE", "COMPLETE", "FAIL", "COMPLETE", "COMPLETE", "COMPLETE"]
     drawn = [x for x in r if x["state"] == "COMPLETE" and not x["retry_of"]]
     points = [tuple(float(x[n]) for n in PARAMETERS) for x in drawn]
-    assert len(set(points)) == len(points) == 6, points    # never a completed point again
-    assert len({x["folder"] for x in drawn}) == 6
+    assert [x["number"] for x in drawn] == ["0", "1", "2", "5", "6"]
+    assert len(set(points)) == len(points), points    # never a completed point again
+    assert len({x["folder"] for x in drawn}) == len(drawn)
     for x in r[5:]:  # each new trial solved its own cases
         heavy = study / x["folder"] / "heavy" / "velocity=0.0,-12500.0"
         assert json.loads((heavy / "case.json").read_text())["status"] in ("converged", "not converged")

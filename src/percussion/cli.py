@@ -124,7 +124,7 @@ def _sweep_parser(sub) -> None:
     sw.add_argument("--out", metavar="DIR", help="output folder (default: results/<name>-sweep/)")
     sw.add_argument("--quiet", action="store_true", help="no progress, no notes (warnings and errors only)")
     sw.add_argument("--progress", action="store_true",
-                    help="a log line per finished case on stderr (default: one updating line on a terminal, "
+                    help="a log line per finished case on stderr (default: an updating display on a terminal, "
                     "log lines otherwise)")
 
 
