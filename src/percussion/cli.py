@@ -99,8 +99,8 @@ and write to DIR (default results/<name>-sweep/):
                     two keys: a grid coloured by regime, annotated with the pieces
 Finished cases are never run again: the same command after an interruption runs the
 missing ones only; other values into the same DIR add cases. Exit codes: 0 all
-converged, 2 bad input (nothing ran), 3 some not converged, 4 some failed, 130
-interrupted. See docs/sweep.md.
+converged, 2 bad input (nothing ran, nothing is left behind), 3 some not converged, 4
+some failed, 130 interrupted. See docs/sweep.md.
 """
 
 
@@ -171,8 +171,9 @@ Writes to DIR (default results/calibration/):
   importance.json   from 3 completed trials: each parameter's importance (Optuna's
                     PED-ANOVA) for the score and for each claim's term
 --trials N is the number of completed trials the study should hold: the same command
-again resumes the study (a killed trial is run again). Exit codes: 0 done, 2 bad input
-or no optuna, 130 interrupted. See docs/calibration.md.
+again resumes the study, its sampler where it stopped (no completed point is drawn
+again; a killed trial is run again). Exit codes: 0 done, 2 bad input (nothing is left
+behind) or no optuna, 130 interrupted. See docs/calibration.md.
 """
 
 
