@@ -180,8 +180,10 @@ def test_the_built_ins_and_the_readme_state_one_unit_of_percussion():
         assert "impulses in N s)" not in text and "N s per mm of boundary" not in text, name
         if "impulse" in text:
             assert "N s/mm^2" in text, name
-    readme = (Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
-    assert "impulse per unit length" not in readme and "N·s/mm²" in readme
+    root = Path(__file__).parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    guide = (root / "docs" / "scenarios.md").read_text(encoding="utf-8")  # the scenario keys' units
+    assert "impulse per unit length" not in readme + guide and "N·s/mm²" in guide
 
 
 def test_result_vtu_has_beta_before_and_field_data(run_dir):
