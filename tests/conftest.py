@@ -110,6 +110,49 @@ def small_bar():
     return make(SMALL_BAR)
 
 
+# ------------------------------------------------------- solved once for the whole session
+#
+# The small cases that several test files solve, each solved once per session and shared.
+# A shared result is read-only: its arrays are frozen (an in-place change raises), so one
+# test cannot change what another one checks; a test that needs to change a result takes
+# ``copy.deepcopy`` of it.
+
+
+def frozen(result):
+    """``result`` with the arrays it holds (``U``, ``beta``, the multipliers, each start's
+    end point) made read-only."""
+    def freeze(value):
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+        elif isinstance(value, (tuple, list)):
+            for v in value:
+                freeze(v)
+        elif isinstance(value, dict):
+            for v in value.values():
+                freeze(v)
+
+    for name in ("U", "beta", "stress", "pressure", "contact_reaction", "T_before", "start_states"):
+        freeze(getattr(result, name))
+    return result
+
+
+@pytest.fixture(scope="session")
+def small_bar_solved():
+    """``solve(make(SMALL_BAR))``: the small bar with the default starts (it breaks)."""
+    from percussion import solve
+
+    return frozen(solve(make(SMALL_BAR)))
+
+
+@pytest.fixture(scope="session")
+def small_bar_direct_solved():
+    """``solve(make(SMALL_BAR, solver={"starts": ["direct"]}))``: the small bar solved
+    straight at q = 1.01 (a path that is symmetric up to rounding)."""
+    from percussion import solve
+
+    return frozen(solve(make(SMALL_BAR, solver={"starts": ["direct"]})))
+
+
 @contextlib.contextmanager
 def held_lock(path, holder: str = "pid 1 on elsewhere"):
     """``flock`` held on ``path`` (which names ``holder``) while the block runs, as

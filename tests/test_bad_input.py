@@ -158,11 +158,11 @@ def summary_as_checkpoint(folder: Path) -> None:
 # ----------------------------------------------------------------------------- the cases
 
 
-def case(name, *fragments, replace=(), args=(), files=None):
+def case(name, *fragments, replace=(), args=(), files=None, marks=()):
     """A scenario made from BASE by the ``(old, new)`` replacements, the extra command
     line ``args`` (``{dir}`` is the test's folder), a function writing the files it
     needs, and the fragments the message must contain."""
-    return pytest.param(replace, args, files, fragments, id=name)
+    return pytest.param(replace, args, files, fragments, id=name, marks=marks)
 
 
 MESH_KIND = (GEOMETRY, MESH_FILE_GEOMETRY)
@@ -363,12 +363,14 @@ CASES = [
         "the checkpoint was written for another mesh",
         args=RESTART,
         files=checkpoint_of_a_transposed_mesh,
+        marks=pytest.mark.slow,  # its checkpoint comes from a whole run
     ),
     case(
         "checkpoint of another mesh",
         "the checkpoint is for 33 nodes, the mesh has 63",
         args=RESTART,
         files=checkpoint_of_another_mesh,
+        marks=pytest.mark.slow,
     ),
     case("restart file that is not a checkpoint", "restart.npz cannot be read", args=RESTART, files=text_as_checkpoint),
     case(
@@ -404,6 +406,7 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, replace, args, f
     assert not out.exists() or not any(out.iterdir()), sorted(p.name for p in out.iterdir())
 
 
+@pytest.mark.slow
 def test_the_base_scenario_is_valid(tmp_path, capsys):
     """The control: BASE itself runs (exit 0) and writes its results."""
     out = tmp_path / "out"
@@ -413,6 +416,7 @@ def test_the_base_scenario_is_valid(tmp_path, capsys):
     assert (out / "result.vtu").is_file()
 
 
+@pytest.mark.slow
 def test_mesh_file_cases_are_valid_without_the_defect(tmp_path, capsys):
     """The mesh-file control: the same bar written to a file runs (so the cases above
     fail for the defect they carry, not for the file)."""

@@ -94,7 +94,8 @@ def test_rotating_block_in_the_rigid_limit():
     assert r.U_before[-1, 0] == pytest.approx(300.0 - 8.0 * 25.0)
 
 
-def test_previous_damage_field_never_heals_and_is_used():
+@pytest.mark.slow
+def test_previous_damage_field_never_heals_and_is_used(small_bar_solved):
     s = make(SMALL_BAR)
     X = build_mesh(s).nodes
     beta_before = np.where(np.abs(X[:, 0] - 1000.0) < 1.0, 0.0, 1.0)  # a cut through the bar at x = 1000
@@ -102,7 +103,7 @@ def test_previous_damage_field_never_heals_and_is_used():
     check_invariants(r)
     assert np.all(r.beta_plus <= beta_before)
     assert np.all(r.beta_plus[beta_before == 0.0] == 0.0)
-    assert not np.allclose(r.beta_plus, solve(s).beta_plus)
+    assert not np.allclose(r.beta_plus, small_bar_solved.beta_plus)  # solve(s) without beta_before
 
 
 def test_bad_fields_before_are_refused():
@@ -114,6 +115,7 @@ def test_bad_fields_before_are_refused():
         discretize(s, U_before=np.zeros((n, 3)))
 
 
+@pytest.mark.slow
 def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result(tmp_path):
     """[before] from = result.vtu of a first collision: its β+ is the damage before the
     second one (and, with from_velocity, its U+ the velocity before)."""
@@ -143,6 +145,7 @@ def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result
     np.testing.assert_allclose(r2.U_before, np.broadcast_to([0.0, -12500.0], r2.U_before.shape))
 
 
+@pytest.mark.slow
 def test_an_earlier_result_on_another_mesh_is_refused(tmp_path, capsys):
     from percussion.cli import main
     from percussion.scenario import to_toml

@@ -245,6 +245,7 @@ def study(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_a_two_trial_study_writes_its_files(study):
     assert (study / "study.db").is_file()
     r = rows(study)
@@ -270,6 +271,7 @@ def test_a_two_trial_study_writes_its_files(study):
     assert "obstacles.lambda_s=100.0" in heavy and "material.rho=6e-05" in heavy and "material.rho=6e-06" in light
 
 
+@pytest.mark.slow
 def test_the_same_command_resumes_and_a_killed_trial_is_run_again(study):
     before = rows(study)
     assert main(["calibrate", "--trials", "3", "--out", str(study), *TINY]) == 0

@@ -84,6 +84,7 @@ def coarse_run():
     return sc, percussion.solve(sc)
 
 
+@pytest.mark.slow
 def test_the_coarse_start_is_the_prolonged_coarse_solution_then_the_final_q(coarse_run):
     sc, r = coarse_run
     assert r.start == "coarse" and [s["name"] for s in r.starts] == ["coarse"]

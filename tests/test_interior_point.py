@@ -169,10 +169,11 @@ def test_a_step_that_fails_without_refinement_is_solved_again_with_it(monkeypatc
     assert "solved again with iterative refinement" in describe_degraded(report)
 
 
-def test_both_velocity_solvers_reach_the_same_collision():
+@pytest.mark.slow
+def test_both_velocity_solvers_reach_the_same_collision(small_bar_direct_solved):
     """The whole solve (small bar, fracture) with each velocity solver: same pieces, J
     within 1e-5 (the non-convex path amplifies each step's last digits)."""
-    ours = solve(make(SMALL_BAR, solver={"starts": ["direct"]}))
+    ours = small_bar_direct_solved  # solve(make(SMALL_BAR, solver={"starts": ["direct"]}))
     ref = solve(make(SMALL_BAR, solver={"starts": ["direct"], "velocity_solver": "clarabel"}))
     assert ours.converged and ref.converged
     assert ours.objective == pytest.approx(ref.objective, rel=1e-5)

@@ -258,6 +258,7 @@ print(before == after and min(before.values()) == 1, before, after)
 """
 
 
+@pytest.mark.slow
 def test_preloading_compiles_what_the_solver_calls():
     """``preload_kernels`` (called before the starts' workers are forked) compiles every
     kernel for the very argument types the solver passes: a solve afterwards compiles

@@ -49,6 +49,7 @@ def polished(tmp_path_factory):
     return result, ck, during
 
 
+@pytest.mark.slow
 def test_a_move_lowers_J_and_ends_at_a_stationary_point(polished):
     r, _, _ = polished
     s = summary(r)
@@ -78,6 +79,7 @@ def test_a_move_lowers_J_and_ends_at_a_stationary_point(polished):
     assert [m["n_pieces_without_debris"] for m in s["minima"]] == [5, 5]
 
 
+@pytest.mark.slow
 def test_the_budget_bounds_the_local_solves_and_a_rejected_move_changes_nothing():
     # from the floor 1e-10 the rigidified spans stick (J 7 % higher): rejected; the
     # budget of one local solve leaves the floor 1e-4 untried
@@ -88,12 +90,14 @@ def test_the_budget_bounds_the_local_solves_and_a_rejected_move_changes_nothing(
     assert r.start == "direct" and r.objective == m["objective_before"]
 
 
+@pytest.mark.slow
 def test_no_moves_when_the_budget_is_zero():
     r = solve(_load("solver.moves=0"))
     assert r.start == "direct" and summary(r)["moves"]["tried"] == 0
     assert r.objective == pytest.approx(2.65522e9, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_restart_after_the_moves_and_during_them_is_exact(polished):
     full, ck, during = polished
     again = solve(_load("solver.moves=3"), restart=ck)  # finished: nothing runs again
@@ -158,6 +162,7 @@ def test_bad_move_settings_are_refused_by_name(override, words):
     assert all(w in str(info.value) for w in words)
 
 
+@pytest.mark.slow
 def test_the_result_line_says_which_pieces_are_debris(tmp_path, capsys):
     from percussion.cli import main
 
@@ -166,6 +171,7 @@ def test_the_result_line_says_which_pieces_are_debris(tmp_path, capsys):
     assert "7 piece(s) (2 of them mesh-scale debris)" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_local_solves_run_in_parallel_batches_make_the_moves_of_one_at_a_time():
     """The polish runs the local solves of a round in batches (worker processes, one per
     core); the first of a batch that lowers J is accepted and the rest are dropped, so the

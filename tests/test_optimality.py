@@ -204,9 +204,9 @@ def test_the_tangent_majorizer_touches_J_at_the_tangent_point_and_lies_above_it(
 
 
 @pytest.fixture(scope="module")
-def bars():
+def bars(small_bar_solved):
     """The small bar (heavy) and ten times lighter (the concave term then weighs more)."""
-    return {"heavy": solve(make(SMALL_BAR)), "light": solve(make(SMALL_BAR, material={"rho": 3e-6}))}
+    return {"heavy": small_bar_solved, "light": solve(make(SMALL_BAR, material={"rho": 3e-6}))}
 
 
 def final_stage_steps(r, floor_min):

@@ -225,6 +225,7 @@ def run_quiet(capsys, *args) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
     path, out = write_tiny(tmp_path), tmp_path / "out"
     assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
@@ -242,6 +243,7 @@ def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["parameters"]["mesh"]["ny"] == 3
 
 
+@pytest.mark.slow
 def test_another_name_and_an_interrupted_run_are_named(tmp_path, capsys):
     path, out = write_tiny(tmp_path), tmp_path / "out"
     assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
@@ -260,6 +262,7 @@ def test_an_unreadable_summary_is_not_replaced(tmp_path, capsys):
     assert (out / "summary.json").read_text(encoding="utf-8") == "{not json"
 
 
+@pytest.mark.slow
 def test_restart_from_the_folders_own_checkpoint_may_change_parameters(tmp_path, capsys):
     path, out = write_tiny(tmp_path), tmp_path / "out"
     assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
@@ -288,6 +291,7 @@ def test_differing_keys():
 FOUR = ["--set", 'solver.starts=["continuation","direct","convex","homotopy"]']
 
 
+@pytest.mark.slow
 def test_stdout_is_the_result_line_and_progress_goes_to_stderr(tmp_path, capsys):
     code = main(["run", str(write_tiny(tmp_path)), "--out", str(tmp_path / "out"), "--progress", *FOUR])
     captured = capsys.readouterr()
@@ -344,6 +348,7 @@ def test_the_live_line(monkeypatch):
         assert text.endswith("\x1b[2K")  # and erased: the result line takes its place
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pseudo-terminal")
 def test_on_a_terminal_one_line_is_redrawn_on_stderr(tmp_path):
     import os
@@ -401,6 +406,7 @@ def test_conditions_are_drawn_outside_the_body():
     assert lo[1] == pytest.approx(-4.0) and hi[0] == pytest.approx(404.0) and hi[1] > 40.0 and lo[0] < 0.0
 
 
+@pytest.mark.slow
 def test_every_picture_of_a_run_draws_its_conditions(monkeypatch, tmp_path):
     """write_outputs hands each body picture the scenario's conditions."""
     from percussion.output import plots, report

@@ -185,6 +185,7 @@ def test_fragment_and_line_pictures(tmp_path, bar):
         plot_fragments(tmp_path / "bad.png", bar, fid[:-1], dicts, "t")
 
 
+@pytest.mark.slow
 def test_run_outputs_have_regime_motions_lines_and_fragment_ids(tmp_path):
     """A coarse heavy bar through write_outputs: the new keys and files, and the VTU
     round trip keeps fragment_id."""

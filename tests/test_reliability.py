@@ -111,6 +111,7 @@ def assert_invariants_of_summary(s: dict, tol: float = 1e-6) -> None:
 # ------------------------------------------------------------------- not converged: 3
 
 
+@pytest.mark.slow
 def test_not_converged_exits_3_writes_results_and_says_what_to_try(tmp_path, capsys):
     path = write_toml(tmp_path, FRACTURE)
     out = tmp_path / "out"
@@ -156,6 +157,7 @@ class NaNOnCall:
         monkeypatch.setattr(velocity_module.VelocityStep, "solve", solve)
 
 
+@pytest.mark.slow
 def test_nan_exits_4_writes_nothing_and_keeps_the_last_good_checkpoint(tmp_path, capsys, monkeypatch):
     one_start = dataclasses.replace(FRACTURE, solver=dataclasses.replace(FRACTURE.solver, starts=("continuation",)))
     path = write_toml(tmp_path, one_start)
@@ -187,6 +189,7 @@ def test_nan_exits_4_writes_nothing_and_keeps_the_last_good_checkpoint(tmp_path,
     assert read_summary(resumed)["objective"] == solve(load(path)).objective
 
 
+@pytest.mark.slow
 def test_a_start_that_breaks_down_does_not_sink_the_run(tmp_path, capsys, monkeypatch):
     """The starts in parallel, one (the only one with a q = 2 stage) hits a NaN: the other one's answer is written, the
     failure is reported on stderr and in summary.json, and no output holds a NaN."""
@@ -216,6 +219,7 @@ def test_conic_solver_failure_exits_4(tmp_path, capsys, monkeypatch):
     assert not out.exists() or not {"summary.json", "result.vtu"} & {p.name for p in out.iterdir()}
 
 
+@pytest.mark.slow
 def test_failed_run_leaves_no_stale_result(tmp_path, capsys, monkeypatch):
     path, out = write_toml(tmp_path, FRACTURE), tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
@@ -240,6 +244,7 @@ def test_without_the_concave_term_rigid_points_do_not_spoil_the_kkt_residual(q):
     assert r.converged and r.kkt["total"] < 1e-4
 
 
+@pytest.mark.slow
 def test_interrupt_stops_promptly_and_keeps_the_checkpoint(tmp_path):
     path, out = write_toml(tmp_path, LONG), tmp_path / "out"
     proc = subprocess.Popen(cli_process(str(path), "--out", str(out), "--quiet"),
@@ -273,6 +278,7 @@ def cli_process(*args: str) -> list[str]:
     return [sys.executable, "-m", "percussion.cli", "run", *args, "--quiet"]
 
 
+@pytest.mark.slow
 def test_killed_run_leaves_complete_files_and_restarts_exactly(tmp_path):
     path = write_toml(tmp_path, LONG)
     killed, resumed = tmp_path / "killed", tmp_path / "resumed"
@@ -410,6 +416,7 @@ def small_block(log_rho, log_v, q, lam, w):
     lam=st.sampled_from([0.0, 10.0, 100.0]),
     w=st.sampled_from([0.0, 10.0, 1e4]),
 )
+@pytest.mark.slow
 def test_random_small_scenarios_lose_energy_and_meet_the_constraints(log_rho, log_v, q, lam, w):
     """A 6 x 2 block on a floor: K+ <= K-, constraints met (conftest.check_invariants).
 
@@ -476,7 +483,7 @@ EXTREME = {
 MAY_STOP_SHORT = {"light and slow"}
 
 
-@pytest.mark.parametrize("name", list(EXTREME))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "light and slow" else n for n in EXTREME])
 def test_extreme_but_valid_input_solves_or_fails_clearly(name):
     """Solved with the invariants and a finite summary (exit 0). Only the cases of
     MAY_STOP_SHORT may end not converged (exit 3, the KKT residual or the change of J
@@ -500,6 +507,7 @@ def test_extreme_but_valid_input_solves_or_fails_clearly(name):
 # ------------------------------------------------------------- no NaN in any output
 
 
+@pytest.mark.slow
 def test_no_output_file_contains_nan(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(write_toml(tmp_path, FRACTURE)), "--out", str(out), "--quiet"]) == 0
@@ -531,6 +539,7 @@ def _alive(pid: int) -> bool:
     return "\nState:\tZ" not in state
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG and /proc are Linux's")
 def test_the_start_workers_die_with_a_killed_parent(tmp_path):
     """A run killed with SIGKILL cannot stop its workers; they ask the kernel to kill them

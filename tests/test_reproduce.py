@@ -31,6 +31,7 @@ import math
 import re
 
 import numpy as np
+import pytest
 
 from percussion.cli import main
 from percussion.studies import claims as paper
@@ -349,6 +350,7 @@ TINY = Plan("tiny", bar_size=100.0, heavy_velocities=(1.5625, 12.5), light_veloc
             objectivity_ring_sizes=(), ring_size=50.0, slab_size=76.2)
 
 
+@pytest.mark.slow
 def test_small_reproduction_end_to_end_and_again(tmp_path):
     out = tmp_path / "rep"
     r = reproduce(out=out, workers=1, plan=TINY)

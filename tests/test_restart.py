@@ -42,9 +42,9 @@ def test_restart_from_a_finished_checkpoint_returns_the_same_result(full_run):
     assert np.array_equal(again.U, full.U) and again.objective == full.objective
 
 
-def test_same_input_same_output(full_run):
+def test_same_input_same_output(full_run, small_bar_solved):
     full, _, _ = full_run
-    other = solve(make(SMALL_BAR))
+    other = small_bar_solved  # solve(make(SMALL_BAR)), another solve than full_run's
     assert np.array_equal(other.U, full.U) and np.array_equal(other.beta, full.beta)
 
 

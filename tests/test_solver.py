@@ -92,9 +92,9 @@ def bar_result():
 
 
 @pytest.fixture(scope="module")
-def direct_bar():
+def direct_bar(small_bar_direct_solved):
     """The small bar solved straight at q = 1.01 (a path that is symmetric up to rounding)."""
-    return solve(make(SMALL_BAR, solver={"starts": ["direct"]}))
+    return small_bar_direct_solved
 
 
 def test_falling_bar_breaks_and_satisfies_the_invariants(bar_result):

@@ -79,6 +79,7 @@ def small_bar_toml(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_run_that_fell_back_says_so(monkeypatch, tmp_path, capsys):
     """Every interior-point step fails after 3 factorizations: each step goes to Clarabel,
     the summary and the terminal say so, and the iteration count keeps the failed ones."""
@@ -105,6 +106,7 @@ def test_a_run_that_fell_back_says_so(monkeypatch, tmp_path, capsys):
     assert "DEGRADED steps in 1 start(s)" in captured.out
 
 
+@pytest.mark.slow
 def test_a_healthy_run_is_not_flagged(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(small_bar_toml(tmp_path)), "--out", str(out), "--quiet"]) == 0

@@ -77,6 +77,7 @@ def three(tmp_path_factory):
     return out, table, notes
 
 
+@pytest.mark.slow
 def test_three_case_sweep_writes_three_folders_and_three_rows(three):
     out, table, _ = three
     assert table.exit_code == 0 and table.failed == [] and sorted(table.ran) == sorted(NAMES)
@@ -98,6 +99,7 @@ def test_three_case_sweep_writes_three_folders_and_three_rows(three):
     assert [p.name for p in (out / PARTIAL).iterdir() if p.is_dir()] == []
 
 
+@pytest.mark.slow
 def test_table_values_are_those_of_the_summaries(three):
     out, table, _ = three
     data = json.loads((out / "sweep.json").read_text())
@@ -118,6 +120,7 @@ def test_table_values_are_those_of_the_summaries(three):
     assert table.rows == data["cases"]
 
 
+@pytest.mark.slow
 def test_obstacle_columns_give_the_rigid_rebound_velocity(three):
     """At 1 m/s the bar rebounds whole: the velocity of the piece over every support is the
     rigid-limit restitution V (λs A − m) / (λs A + m) (SPEC §1; A = 480 mm of contact: three
@@ -139,6 +142,7 @@ def _sweep_cmd(out, vary, workers=1):
             "--workers", str(workers), "--out", str(out), "--progress"]
 
 
+@pytest.mark.slow
 def test_killed_sweep_run_again_finishes_the_missing_cases_only(three, tmp_path):
     out = tmp_path / "killed"
     vary = "before.velocity=[0,-1000];[0,-12500];[0,-3000]"
@@ -177,6 +181,7 @@ def test_killed_sweep_run_again_finishes_the_missing_cases_only(three, tmp_path)
     assert resumed["n_fragments"] == uninterrupted["n_fragments"]
 
 
+@pytest.mark.slow
 def test_failing_cases_are_recorded_and_the_others_complete(tmp_path, capsys):
     """One case's run fails (moving away from the supports: no collision, exit 2), one
     case's task raises (its attempt folder is blocked by a file); the third completes.
@@ -208,6 +213,7 @@ def test_failing_cases_are_recorded_and_the_others_complete(tmp_path, capsys):
     assert _stats(out / "velocity=0,-1000") == kept
 
 
+@pytest.mark.slow
 def test_a_case_whose_process_dies_is_recorded_as_failed(tmp_path):
     """Crash isolation: the case's ``percussion run`` process killed (SIGKILL, as the
     out-of-memory killer does) -> the task returns a failed record naming the signal and
@@ -239,6 +245,7 @@ def test_a_case_whose_process_dies_is_recorded_as_failed(tmp_path):
     assert not (out / case.name / "summary.json").exists()
 
 
+@pytest.mark.slow
 def test_sweep_runs_on_the_scheduler_given(tmp_path):
     from distributed import Client, LocalCluster
 
@@ -251,6 +258,7 @@ def test_sweep_runs_on_the_scheduler_given(tmp_path):
     assert {r["worker"] for r in table.rows} <= workers and all(r["worker"] for r in table.rows)
 
 
+@pytest.mark.slow
 def test_new_values_add_cases_and_keep_the_old(three, tmp_path):
     out = tmp_path / "more"
     shutil.copytree(three[0], out)
@@ -272,6 +280,7 @@ def test_new_values_add_cases_and_keep_the_old(three, tmp_path):
     assert {n: _stats(out / n) for n in NAMES} == old
 
 
+@pytest.mark.slow
 def test_other_parameters_under_the_same_names_are_refused(three, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(three[0], out)
@@ -434,6 +443,7 @@ def test_an_attempt_at_other_parameters_is_not_continued(tmp_path):
     assert not (partial / "checkpoint.npz").exists()
 
 
+@pytest.mark.slow
 def test_a_lost_worker_leaves_no_case_computing(tmp_path):
     """The process running a case's task killed (a lost Dask worker): the case's
     ``percussion run`` process dies with it (PR_SET_PDEATHSIG) instead of computing on
@@ -468,6 +478,7 @@ def test_a_lost_worker_leaves_no_case_computing(tmp_path):
     assert not (tmp_path / case.name).exists()  # nothing published
 
 
+@pytest.mark.slow
 def test_a_case_runs_without_the_dask_workers_allocator_setting(tmp_path, monkeypatch):
     """Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers (1.5 × the CPU time
     of a solve at 8,000 elements): the case's process starts without it, with the rest of

@@ -217,6 +217,7 @@ def strip_times(obj):
     return obj
 
 
+@pytest.mark.slow
 def test_without_a_thermal_table_nothing_changes(slab, tmp_path):
     """No ``[thermal]``: the same solution, the same summary without ``thermal``, no
     ``T_plus``/``T_rise`` and no temperature.png; the TOML writer leaves the table out

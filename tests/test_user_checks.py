@@ -134,6 +134,7 @@ def test_successive_collision_moving_away_is_refused(tmp_path, capsys):
     assert ok.before.from_velocity is False
 
 
+@pytest.mark.slow
 def test_some_nodes_separating_is_warned(tmp_path, capsys):
     """The block (floor nodes at x = 0, 16.7, ..., 100) falls at 1000 mm/s turning clockwise
     at 30 rad/s about its centroid x = 50: U-·N = 1000 + 30 (x − 50) is −500 at x = 0
@@ -158,6 +159,7 @@ def test_some_nodes_separating_is_warned(tmp_path, capsys):
 # ------------------------------------------------------------- 2. implausible speeds warned
 
 
+@pytest.mark.slow
 def test_a_speed_in_m_per_s_is_warned_once(tmp_path, capsys):
     """``[0.5, -1.0]`` meant as m/s is 1.12 mm/s, 1.5e4 times below sqrt(4w/ρ) of the bar:
     warned once, on stderr and in summary.json; the run itself goes on and writes its results
