@@ -483,7 +483,8 @@ EXTREME = {
 MAY_STOP_SHORT = {"light and slow"}
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "light and slow" else n for n in EXTREME])
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(EXTREME))
 def test_extreme_but_valid_input_solves_or_fails_clearly(name):
     """Solved with the invariants and a finite summary (exit 0). Only the cases of
     MAY_STOP_SHORT may end not converged (exit 3, the KKT residual or the change of J

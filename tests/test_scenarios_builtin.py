@@ -93,13 +93,30 @@ def test_ring_contact_is_the_bottom_arc():
     assert np.allclose(np.hypot(*(mesh.nodes[touching] - centre).T), radius)
 
 
+# the coarse built-ins whose solve (default starts and moves) takes more than 1.5 s of CPU
+SLOW = {"falling-bar", "slab-impact"}
+
+
+def coarse_names(names):
+    """``names`` as parameters, those of SLOW marked slow."""
+    return [pytest.param(name, marks=pytest.mark.slow) if name in SLOW else name for name in names]
+
+
+class Solved(dict):
+    """The coarse built-ins by name, each solved on first use."""
+
+    def __missing__(self, name):
+        self[name] = result = solve(load(name, COARSE[name]))
+        return result
+
+
 @pytest.fixture(scope="module")
 def coarse():
-    """Each built-in, coarse, solved once for the tests of this module."""
-    return {name: solve(load(name, COARSE[name])) for name in PAPER}
+    """Each built-in, coarse, solved once for the tests of this module (when first asked for)."""
+    return Solved()
 
 
-@pytest.mark.parametrize("name", list(PAPER))
+@pytest.mark.parametrize("name", coarse_names(PAPER))
 def test_coarse_builtin_solves_with_energy_and_constraints(coarse, name):
     r = coarse[name]
     assert r.mesh.n_cells <= 250
@@ -127,7 +144,7 @@ def test_coarse_light_bar_rebounds_whole(coarse):
     assert motion["contact_normal_velocity"] == pytest.approx(12500.0, rel=1e-3)
 
 
-@pytest.mark.parametrize("name", ["falling-bar", "falling-bar-light"])
+@pytest.mark.parametrize("name", coarse_names(["falling-bar", "falling-bar-light"]))
 def test_coarse_bar_impulse_balances(coarse, name):
     """Change of momentum = percussion of the obstacles (tests/by_hand.py: the momentum
     and the ``λs`` part by hand from U±, the reactions from the solver's multipliers)."""
@@ -156,6 +173,7 @@ def clamp_reaction(r, nodes):
     return res[np.unique(nodes)].sum(axis=0)
 
 
+@pytest.mark.slow
 def test_coarse_slab_clamps_hold_and_the_impulse_balances(coarse):
     """Momentum after (by hand) = the blow (``P ×`` the struck width, by hand) + the clamp
     reactions: the free nodes are in equilibrium, summed, to the solver's accuracy."""
