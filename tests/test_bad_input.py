@@ -161,7 +161,7 @@ def summary_as_checkpoint(folder: Path) -> None:
 def case(name, *fragments, replace=(), args=(), files=None, marks=()):
     """A scenario made from BASE by the ``(old, new)`` replacements, the extra command
     line ``args`` (``{dir}`` is the test's folder), a function writing the files it
-    needs, and the fragments the message must contain."""
+    needs, and the fragments the message must contain; ``marks``: the case's pytest marks."""
     return pytest.param(replace, args, files, fragments, id=name, marks=marks)
 
 
@@ -370,7 +370,7 @@ CASES = [
         "the checkpoint is for 33 nodes, the mesh has 63",
         args=RESTART,
         files=checkpoint_of_another_mesh,
-        marks=pytest.mark.slow,
+        marks=pytest.mark.slow,  # its checkpoint comes from a whole run
     ),
     case("restart file that is not a checkpoint", "restart.npz cannot be read", args=RESTART, files=text_as_checkpoint),
     case(
