@@ -225,10 +225,20 @@ def run_quiet(capsys, *args) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
+def copy_of_the_run(run_dir, folder):
+    """``folder/tiny.toml`` and ``folder/out``, a copy of what ``percussion run tiny.toml
+    --out out --quiet`` wrote in ``run_dir`` (the run is made once for the module)."""
+    import shutil
+
+    d, code, _ = run_dir
+    assert code == 0
+    shutil.copytree(d / "out", folder / "out")
+    return write_tiny(folder), folder / "out"
+
+
 @pytest.mark.slow
-def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+def test_another_scenarios_results_are_not_replaced(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     code, err = run_quiet(capsys, str(path), "--out", str(out), "--set", "mesh.ny=3", "--set", "material.w=3000")
     assert code == 2
@@ -243,10 +253,8 @@ def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["parameters"]["mesh"]["ny"] == 3
 
 
-@pytest.mark.slow
-def test_another_name_and_an_interrupted_run_are_named(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+def test_another_name_and_an_interrupted_run_are_named(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     (out / "summary.json").unlink()  # as an interrupted run leaves it: only the checkpoint
     code, err = run_quiet(capsys, str(write_tiny(tmp_path, TINY.replace('"tiny-bar"', '"other"'))), "--out", str(out))
     assert code == 2
@@ -263,9 +271,8 @@ def test_an_unreadable_summary_is_not_replaced(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_restart_from_the_folders_own_checkpoint_may_change_parameters(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+def test_restart_from_the_folders_own_checkpoint_may_change_parameters(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     code, err = run_quiet(capsys, str(path), "--out", str(out), "--restart", str(out / "checkpoint.npz"),
                           "--set", "solver.max_iterations=45")
     assert code == 0, err
