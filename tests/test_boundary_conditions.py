@@ -115,17 +115,36 @@ def test_bad_fields_before_are_refused():
         discretize(s, U_before=np.zeros((n, 3)))
 
 
+@pytest.fixture(scope="module")
+def first_collision(tmp_path_factory):
+    """A folder with ``first.toml`` (the small bar, one start) and ``one/``, what
+    ``percussion run first.toml --out one --quiet`` writes (exit 0)."""
+    from percussion.cli import main
+    from percussion.scenario import to_toml
+
+    d = tmp_path_factory.mktemp("first")
+    first = make(SMALL_BAR, solver={"starts": ["direct"], "q_path": [1.01]})
+    (d / "first.toml").write_text(to_toml(first))
+    assert main(["run", str(d / "first.toml"), "--out", str(d / "one"), "--quiet"]) == 0
+    return d
+
+
+def copy_of(first_collision, folder):
+    """``first.toml`` and ``one/`` of the first collision, copied into ``folder``."""
+    import shutil
+
+    shutil.copy(first_collision / "first.toml", folder / "first.toml")
+    shutil.copytree(first_collision / "one", folder / "one")
+
+
 @pytest.mark.slow
-def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result(tmp_path):
+def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result(first_collision, tmp_path):
     """[before] from = result.vtu of a first collision: its β+ is the damage before the
     second one (and, with from_velocity, its U+ the velocity before)."""
-    from percussion.cli import main
     from percussion.output.vtu import read_vtu
-    from percussion.scenario import load, to_toml
+    from percussion.scenario import load
 
-    first = make(SMALL_BAR, solver={"starts": ["direct"], "q_path": [1.01]})
-    (tmp_path / "first.toml").write_text(to_toml(first))
-    assert main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "one"), "--quiet"]) == 0
+    copy_of(first_collision, tmp_path)
     _, points, _ = read_vtu(tmp_path / "one" / "result.vtu")
     assert points["beta_plus"].min() < 0.5  # the first collision broke the bar
 
@@ -146,13 +165,10 @@ def test_successive_collisions_take_the_damage_and_velocity_of_an_earlier_result
 
 
 @pytest.mark.slow
-def test_an_earlier_result_on_another_mesh_is_refused(tmp_path, capsys):
+def test_an_earlier_result_on_another_mesh_is_refused(first_collision, tmp_path, capsys):
     from percussion.cli import main
-    from percussion.scenario import to_toml
 
-    first = make(SMALL_BAR, solver={"starts": ["direct"], "q_path": [1.01]})
-    (tmp_path / "first.toml").write_text(to_toml(first))
-    assert main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "one"), "--quiet"]) == 0
+    copy_of(first_collision, tmp_path)
     code = main(["run", str(tmp_path / "first.toml"), "--out", str(tmp_path / "two"), "--quiet",
                  "--set", 'before.from="one/result.vtu"', "--set", "mesh.nx=10"])
     assert code == 2
