@@ -227,9 +227,20 @@ def run_quiet(capsys, *args) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
-def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+def copy_of_the_run(run_dir, folder):
+    """``folder/tiny.toml`` and ``folder/out``, a copy of what ``percussion run tiny.toml
+    --out out --quiet`` wrote in ``run_dir`` (the run is made once for the module)."""
+    import shutil
+
+    d, code, _ = run_dir
+    assert code == 0
+    shutil.copytree(d / "out", folder / "out")
+    return write_tiny(folder), folder / "out"
+
+
+@pytest.mark.slow
+def test_another_scenarios_results_are_not_replaced(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     code, err = run_quiet(capsys, str(path), "--out", str(out), "--set", "mesh.ny=3", "--set", "material.w=3000")
     assert code == 2
@@ -244,9 +255,8 @@ def test_another_scenarios_results_are_not_replaced(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["parameters"]["mesh"]["ny"] == 3
 
 
-def test_another_name_and_an_interrupted_run_are_named(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+def test_another_name_and_an_interrupted_run_are_named(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     (out / "summary.json").unlink()  # as an interrupted run leaves it: only the checkpoint
     code, err = run_quiet(capsys, str(write_tiny(tmp_path, TINY.replace('"tiny-bar"', '"other"'))), "--out", str(out))
     assert code == 2
@@ -262,9 +272,9 @@ def test_an_unreadable_summary_is_not_replaced(tmp_path, capsys):
     assert (out / "summary.json").read_text(encoding="utf-8") == "{not json"
 
 
-def test_restart_from_the_folders_own_checkpoint_may_change_parameters(tmp_path, capsys):
-    path, out = write_tiny(tmp_path), tmp_path / "out"
-    assert run_quiet(capsys, str(path), "--out", str(out))[0] == 0
+@pytest.mark.slow
+def test_restart_from_the_folders_own_checkpoint_may_change_parameters(run_dir, tmp_path, capsys):
+    path, out = copy_of_the_run(run_dir, tmp_path)
     code, err = run_quiet(capsys, str(path), "--out", str(out), "--restart", str(out / "checkpoint.npz"),
                           "--set", "solver.max_iterations=45")
     assert code == 0, err
@@ -290,6 +300,7 @@ def test_differing_keys():
 FOUR = ["--set", 'solver.starts=["continuation","direct","convex","homotopy"]']
 
 
+@pytest.mark.slow
 def test_stdout_is_the_result_line_and_progress_goes_to_stderr(tmp_path, capsys):
     code = main(["run", str(write_tiny(tmp_path)), "--out", str(tmp_path / "out"), "--progress", *FOUR])
     captured = capsys.readouterr()
@@ -346,6 +357,7 @@ def test_the_live_line(monkeypatch):
         assert text.endswith("\x1b[2K")  # and erased: the result line takes its place
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(__import__("os"), "openpty"), reason="needs a pseudo-terminal")
 def test_on_a_terminal_one_line_is_redrawn_on_stderr(tmp_path):
     import os
@@ -406,6 +418,7 @@ def test_conditions_are_drawn_outside_the_body():
     assert lo[1] == pytest.approx(-4.0) and hi[0] == pytest.approx(404.0) and hi[1] > 40.0 and lo[0] < 0.0
 
 
+@pytest.mark.slow
 def test_every_picture_of_a_run_draws_its_conditions(monkeypatch, tmp_path):
     """write_outputs hands each body picture the scenario's conditions."""
     from percussion.output import plots, report
