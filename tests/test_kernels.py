@@ -43,7 +43,7 @@ from percussion.discrete import discretize
 from percussion.scenario import InteriorPointSettings, ScenarioError
 from percussion.solver import kernel_sets
 from percussion.solver.interior_point import ConeQPSolver
-from percussion.solver.kernel_sets import NumpyKernels, kernel_set
+from percussion.solver.kernel_sets import NumpyKernels
 from percussion.solver.velocity import VelocityStep
 
 kernels = pytest.importorskip("percussion.solver.kernels")
@@ -203,8 +203,8 @@ def test_the_kernels_setting_is_read_and_checked():
     assert InteriorPointSettings().kernels == "numba"
     with pytest.raises(ScenarioError, match=r'solver\.interior_point\.kernels = "cuda" is not a known kernel set.*numpy'):
         make(SMALL_BAR, solver={"interior_point": {"kernels": "cuda"}})
-    with pytest.raises(ValueError, match="unknown interior-point kernels 'cuda'"):
-        kernel_set("cuda", None)
+    with pytest.raises(ValueError, match=r"InteriorPointSettings\.kernels: 'cuda' is not a known kernel set; known: numba, numpy"):
+        InteriorPointSettings(kernels="cuda")
 
 
 def test_without_numba_the_numpy_kernels_run_with_a_warning(monkeypatch):

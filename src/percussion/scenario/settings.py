@@ -56,6 +56,13 @@ KERNELS = ("numba", "numpy")
 FACTORIZATIONS = ("auto", "qdldl", "pardiso")
 
 
+def _check_names(owner: str, key: str, names, known: tuple[str, ...], what: str) -> None:
+    """Refuse any of ``names`` (the setting ``owner.key``) that is not one of ``known``."""
+    for name in names:
+        if name not in known:
+            raise ValueError(f"{owner}.{key}: {name!r} is not a known {what}; known: {', '.join(known)}")
+
+
 @dataclass(frozen=True)
 class InteriorPointSettings:
     """The structured primal–dual interior-point method of a velocity step.
@@ -134,6 +141,12 @@ class InteriorPointSettings:
     kernels: str = "numba"
     factorization: str = "auto"
     pardiso_min_unknowns: int = 10_000
+
+    def __post_init__(self) -> None:
+        """The named choices checked once, here (the scenario file's keys are checked
+        earlier, with their paths, by :mod:`percussion.scenario.schema`)."""
+        _check_names("InteriorPointSettings", "kernels", (self.kernels,), KERNELS, "kernel set")
+        _check_names("InteriorPointSettings", "factorization", (self.factorization,), FACTORIZATIONS, "factorization")
 
 
 #: Clarabel settings tried, in turn, when the default ones stall.
@@ -236,3 +249,13 @@ class SolverSettings:
     interior_point: InteriorPointSettings = field(default_factory=InteriorPointSettings)
     clarabel: ClarabelSettings = field(default_factory=ClarabelSettings)
     damage: DamageSettings = field(default_factory=DamageSettings)
+
+    def __post_init__(self) -> None:
+        """The named choices checked once, here: the solver takes them as given (the
+        scenario file's keys are checked earlier, with their paths, by
+        :mod:`percussion.scenario.schema`)."""
+        for key in ("starts", "coarse_starts"):
+            if not getattr(self, key):
+                raise ValueError(f"SolverSettings.{key} is empty: give at least one of {', '.join(STARTS)}")
+            _check_names("SolverSettings", key, getattr(self, key), STARTS, "start")
+        _check_names("SolverSettings", "velocity_solver", (self.velocity_solver,), VELOCITY_SOLVERS, "velocity solver")

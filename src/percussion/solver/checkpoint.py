@@ -2,21 +2,25 @@
 
 A run restarted from a checkpoint with the same parameters continues exactly where it
 stopped and ends bit-for-bit as the uninterrupted run; with changed parameters (another
-``q_path``, another material) it continues from the saved ``(U, β)``.
+``q_path``, another material) it continues from the saved ``(U, β)`` (:mod:`.restart`).
+A :class:`RunRecord` keeps a run's checkpoint up to date as its starts report.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
 import tempfile
+import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-__all__ = ["SolverState", "Checkpoint", "save_checkpoint", "load_checkpoint", "CheckpointError"]
+__all__ = ["SolverState", "Checkpoint", "RunRecord", "save_checkpoint", "load_checkpoint", "CheckpointError", "mesh_fingerprint"]
 
 # 2: history records carry the velocity step's route and statuses (see solver.report)
 FORMAT = "percussion-checkpoint-2"
@@ -168,3 +172,51 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         st["q_path"] = tuple(st["q_path"])
     running_states = {name: SolverState(**st) for name, st in running.items()}
     return Checkpoint(running_states, finished, meta.get("scenario"), meta.get("mesh"))
+
+
+class RunRecord:
+    """The record of one run as its starts report (the handler of :mod:`.pool`'s events):
+    the last state of each start in progress (``running``), the finished ones
+    (``finished``: name -> ``SolveOutput``), the failure message of each start that broke
+    down (``failures``); written to the checkpoint ``path`` (when given) after each new
+    state and each end. Events may come from several threads: each is handled under
+    ``lock``."""
+
+    def __init__(self, path, scenario: dict | None, mesh: str, running: dict, finished: dict,
+                 progress: Callable[[dict], None] | None = None) -> None:
+        self.path, self.scenario, self.mesh, self.progress = path, scenario, mesh, progress
+        self.running = {name: copy.deepcopy(st) for name, st in running.items()}
+        self.finished = dict(finished)
+        self.failures: dict[str, str] = {}
+        self.lock = threading.Lock()
+
+    def _save(self) -> None:  # called with the lock held
+        if self.path is not None:
+            done = {name: asdict(out) for name, out in self.finished.items()}
+            save_checkpoint(self.path, Checkpoint(dict(self.running), done, self.scenario, self.mesh))
+
+    def handle(self, kind: str, name: str, payload) -> None:
+        """One event of start ``name``: a new state, a progress record, its end (``done``
+        with its output, ``failed`` with its message: the other starts go on, the
+        checkpoint keeps its last state), or a defect in its worker (raised here)."""
+        with self.lock:
+            if kind == "state":
+                self.running[name] = payload
+                self._save()
+            elif kind == "progress":
+                if self.progress is not None:
+                    self.progress({"start": name, **payload})
+            elif kind == "done":
+                self.finished[name] = payload
+                self.running.pop(name, None)
+                self._save()
+            elif kind == "failed":
+                self.failures[name] = payload
+            else:
+                raise RuntimeError(f"start '{name}' crashed:\n{payload}")
+
+    def finish(self, output) -> None:
+        """Record ``output`` (a ``SolveOutput``) as finished under its name, and save."""
+        with self.lock:
+            self.finished[output.name] = output
+            self._save()

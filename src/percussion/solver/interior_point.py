@@ -43,6 +43,7 @@ from ..scenario.settings import InteriorPointSettings
 from .cones import dot
 from .factorization import factorization, resolve
 from .kernel_sets import kernel_set
+from .point_costs import slope
 
 __all__ = ["ConeQP", "ConeQPSolver", "IPMFailure", "IPMResult", "IPMStatus"]
 
@@ -245,7 +246,7 @@ class ConeQPSolver:
         n = qp.P.shape[0]
         self.factorization = resolve(self.settings.factorization, n, self.settings.pardiso_min_unknowns)
         self.system = _ReducedSystem(qp, self.factorization)
-        self.kernels = kernel_set(self.settings.kernels, self)
+        self.kernels = kernel_set(self.settings, self)
 
     def strain(self, x: np.ndarray) -> np.ndarray:
         """``E x + f`` as a ``(3, ng)`` array."""
@@ -375,7 +376,7 @@ class ConeQPSolver:
         E, ET, G, GT = self.E, self.ET, self.G, self.GT
 
         def dphi(t):
-            return a + b * q * t ** (q - 1.0) if q > 1.0 else a + b
+            return slope(t, a, b, q)
 
         x = np.where(free, x0, 0.0)
         e = self.strain(x)

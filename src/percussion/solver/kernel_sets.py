@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..scenario.settings import KERNELS, InteriorPointSettings
+from ..scenario.settings import InteriorPointSettings
 from .cones import NTScaling, dot, jordan, jordan_solve, max_step_nonneg, max_step_soc, strictly_inside
+from .point_costs import costs, slope
 
 if TYPE_CHECKING:
     from .interior_point import ConeQPSolver
@@ -46,13 +47,10 @@ class NumpyKernels:
     @staticmethod
     def point_terms(s, z, a, b, q, rigid):
         """``(r_t, φ'', ž0, Σ φ(t), max |φ' − ž0| (t > rigid), max |ž0|, sᵀz, sᵀž)`` at
-        ``t = s0``, with ``ž0 = max(φ'(t), ||z1||)`` (see :func:`.kernels.point_terms`)."""
+        ``t = s0`` (``φ`` of :func:`.point_costs.costs`), with ``ž0 = max(φ'(t), ||z1||)``
+        (see :func:`.kernels.point_terms`)."""
         t = s[0]
-        if q > 1.0:
-            dphi = a + b * q * t ** (q - 1.0)
-            d2 = b * q * (q - 1.0) * t ** (q - 2.0)
-        else:
-            dphi, d2 = a + b, 0.0
+        phi, dphi, d2 = costs(t, a, b, q)
         z_chk = z.copy()
         z_chk[0] = np.maximum(dphi, np.sqrt(dot(z[1:], z[1:])))
         r_t_chk = np.where(t > rigid, dphi - z_chk[0], 0.0)
@@ -60,7 +58,7 @@ class NumpyKernels:
             dphi - z[0],
             d2,
             z_chk[0],
-            float((a * t + b * t**q).sum()),
+            float(phi.sum()),
             float(np.abs(r_t_chk).max(initial=0.0)),
             float(np.abs(z_chk[0]).max(initial=0.0)),
             float(np.vdot(s, z)),
@@ -141,7 +139,7 @@ class NumpyKernels:
         """In place: ``z0 ← max(φ'(s0), ||z1|| + (z0 − ||z1||)/2)`` where that keeps
         ``z0 − ||z1|| > margin z0``."""
         nz1 = np.sqrt(dot(z[1:], z[1:]))
-        z0 = np.maximum(a + b * q * s[0] ** (q - 1.0), nz1 + 0.5 * (z[0] - nz1))
+        z0 = np.maximum(slope(s[0], a, b, q), nz1 + 0.5 * (z[0] - nz1))
         safe = z0 - nz1 > margin * z0  # not where rounding would put z on the boundary
         z[0, safe] = z0[safe]
 
@@ -162,14 +160,13 @@ def preload_kernels(settings: InteriorPointSettings) -> None:
         warm_up()
 
 
-def kernel_set(name: str, solver: "ConeQPSolver"):
-    """The kernel set ``name`` (:data:`~percussion.scenario.settings.KERNELS`) bound to
-    ``solver``'s data. ``"numba"`` falls back to numpy, with one warning per process,
-    where numba cannot be imported (not installed, or built for another numpy)."""
+def kernel_set(settings: InteriorPointSettings, solver: "ConeQPSolver"):
+    """The kernel set ``settings.kernels`` names (:data:`~percussion.scenario.settings.KERNELS`,
+    checked by the settings) bound to ``solver``'s data. ``"numba"`` falls back to numpy,
+    with one warning per process, where numba cannot be imported (not installed, or built
+    for another numpy)."""
     global _FALLBACK_WARNED
-    if name not in KERNELS:
-        raise ValueError(f"unknown interior-point kernels {name!r}; known: {', '.join(KERNELS)}")
-    if name == "numba":
+    if settings.kernels == "numba":
         try:
             from .kernels import NumbaKernels
         except Exception as exc:  # ImportError, or numba refusing this numpy

@@ -16,8 +16,9 @@ is ``W = η W̄``, ``W̄ v = (w̄0 v0 + w̄1ᵀv1, v1 + (v0 + w̄1ᵀv1/(1 + w̄
 
 The operations are written in the order of the numpy code, so that most results agree
 with it to the last bit; the sums over points (objective, gaps) are sequential here and
-pairwise in numpy, and ``t^(q−2)``, ``t^q`` are derived from one ``t^(q−1)``, so those
-agree to rounding. Compiled on first use and cached next to this module (``cache=True``),
+pairwise in numpy, so those agree to rounding. The point costs ``φ``, ``φ′``, ``φ″`` are
+the functions of :mod:`.point_costs`, compiled here and evaluated vectorized there.
+Compiled on first use and cached next to this module (``cache=True``),
 or where ``NUMBA_CACHE_DIR`` says; where no cache directory is writable the kernels are
 compiled in each process instead.
 
@@ -31,6 +32,8 @@ import math
 
 import numba
 import numpy as np
+
+from . import point_costs
 
 __all__ = [
     "NumbaKernels",
@@ -61,6 +64,15 @@ def _jit(fn):
 
 
 # ---------------------------------------------------------------- one point's algebra
+
+_costs = _jit(point_costs.costs)  # φ, φ′, φ″ of a point's t: the numpy kernels' definition
+
+
+@_jit
+def _slope(t, a, b, q):
+    """``φ′(t)`` alone (:func:`.point_costs.slope`; the compiler drops the rest of ``_costs``)."""
+    return _costs(t, a, b, q)[1]
+
 
 
 @_jit
@@ -129,25 +141,17 @@ def _cone_step(s0, s1, s2, s3, d0, d1, d2, d3):
 def point_terms(s, z, a, b, q, rigid):
     """The point-wise part of the residuals and of the Newton matrix at ``t = s0``:
 
-    ``φ'(t) = a + q b t^(q−1)``, ``φ''(t) = q(q−1) b t^(q−2)`` (``a + b`` and 0 for
-    ``q = 1``); ``r_t = φ'(t) − z0``; the check point ``ž0 = max(φ'(t), ||z1||)`` and its
-    residual ``φ'(t) − ž0`` where ``t > rigid``. Returns ``(r_t, φ'', ž0, Σ φ(t),
-    max |φ' − ž0|, max |ž0|, Σ sᵀz, Σ sᵀž)``, ``φ(t) = a t + b t^q``."""
+    ``φ(t)``, ``φ'(t)``, ``φ''(t)`` of :func:`.point_costs.costs`; ``r_t = φ'(t) − z0``;
+    the check point ``ž0 = max(φ'(t), ||z1||)`` and its residual ``φ'(t) − ž0`` where
+    ``t > rigid``. Returns ``(r_t, φ'', ž0, Σ φ(t), max |φ' − ž0|, max |ž0|, Σ sᵀz,
+    Σ sᵀž)``."""
     ng = s.shape[1]
-    smooth = q > 1.0
     r_t, d2, zc0 = np.empty(ng), np.empty(ng), np.empty(ng)
     phi_sum = r_max = zc_max = gap = gap_chk = 0.0
     for g in range(ng):
         t = s[0, g]
-        if smooth:
-            p = t ** (q - 1.0)
-            dphi = a[g] + b[g] * q * p
-            d2[g] = b[g] * q * (q - 1.0) * (p / t)
-            phi_sum += a[g] * t + b[g] * (p * t)
-        else:
-            dphi = a[g] + b[g]
-            d2[g] = 0.0
-            phi_sum += a[g] * t + b[g] * t
+        phi, dphi, d2[g] = _costs(t, a[g], b[g], q)
+        phi_sum += phi
         r_t[g] = dphi - z[0, g]
         nz1 = math.sqrt(z[1, g] * z[1, g] + z[2, g] * z[2, g] + z[3, g] * z[3, g])
         zc = max(dphi, nz1)
@@ -311,7 +315,7 @@ def restore_stationarity(s, z, a, b, q, margin):
     """In place: ``z0 ← max(φ'(s0), ||z1|| + (z0 − ||z1||)/2)`` wherever the result keeps
     ``z0 − ||z1|| > margin z0`` (t-stationarity restored as far as the dual cone allows)."""
     for g in range(s.shape[1]):
-        dphi = a[g] + b[g] * q * s[0, g] ** (q - 1.0)
+        dphi = _slope(s[0, g], a[g], b[g], q)
         nz1 = math.sqrt(z[1, g] * z[1, g] + z[2, g] * z[2, g] + z[3, g] * z[3, g])
         z0 = max(dphi, nz1 + 0.5 * (z[0, g] - nz1))
         if z0 - nz1 > margin * z0:
