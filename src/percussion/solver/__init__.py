@@ -49,7 +49,7 @@ __all__ = [
     "start_state",
 ]
 
-# the earlier private names of this module, which tests import from here
+# private names the tests import from here (test_solver_report, test_coarse_start, test_moves)
 _continue_from = continue_from
 _from_coarse = Coarse.prepare
 _local_solves_in_processes = local_solves_in_processes
