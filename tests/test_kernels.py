@@ -11,8 +11,9 @@ preloading done before the starts' workers are forked compiles what the solver c
 
 Mutations checked (each made in ``kernels.py``, or in ``kernel_sets.py`` where its class is
 named; the test seen failing; the code restored):
-``point_terms`` with ``t^(q−2) = p·t`` instead of ``p/t`` →
-``test_point_terms_match_numpy[1.01]`` and ``[2.0]``; ``point_terms`` dropping the
+``point_terms`` computing its own ``φ'' = q(q−1) b (p·t)`` instead of calling
+``_costs`` → ``test_point_terms_match_numpy[1.01]`` and ``[2.0]`` (``φ`` itself:
+``test_point_costs.py``); ``point_terms`` dropping the
 ``t > rigid`` test → ``test_point_terms_match_numpy``, all three; ``nt_scaling`` with
 ``γ = √(1 + s̄ᵀz̄)`` (no ½) → ``test_scaling_and_newton_pieces_match_numpy``;
 ``_apply_w_inv`` with ``p = +w̄1ᵀv1`` → same test; ``recover`` with ``Δz = u + W⁻²Δs`` →
