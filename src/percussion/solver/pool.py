@@ -22,7 +22,7 @@ import os
 import queue as queue_module
 import signal
 import traceback
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from threadpoolctl import threadpool_limits
 
@@ -32,9 +32,11 @@ from .checkpoint import SolverState
 from .continuation import SolverFailure, run_continuation
 from .factorization import resolve
 from .kernel_sets import preload_kernels
-from .moves import LocalSolves
 from .processes import die_with_parent, fork_context
 from .starts import Coarse
+
+if TYPE_CHECKING:
+    from .moves import LocalSolves
 
 __all__ = ["local_solves_in_processes", "run_in_processes", "run_start", "run_starts"]
 
