@@ -11,8 +11,9 @@ preloading done before the starts' workers are forked compiles what the solver c
 
 Mutations checked (each made in ``kernels.py``, or in ``kernel_sets.py`` where its class is
 named; the test seen failing; the code restored):
-``point_terms`` with ``t^(q−2) = p·t`` instead of ``p/t`` →
-``test_point_terms_match_numpy[1.01]`` and ``[2.0]``; ``point_terms`` dropping the
+``point_terms`` computing its own ``φ'' = q(q−1) b (p·t)`` instead of calling
+``_costs`` → ``test_point_terms_match_numpy[1.01]`` and ``[2.0]`` (``φ`` itself:
+``test_point_costs.py``); ``point_terms`` dropping the
 ``t > rigid`` test → ``test_point_terms_match_numpy``, all three; ``nt_scaling`` with
 ``γ = √(1 + s̄ᵀz̄)`` (no ½) → ``test_scaling_and_newton_pieces_match_numpy``;
 ``_apply_w_inv`` with ``p = +w̄1ᵀv1`` → same test; ``recover`` with ``Δz = u + W⁻²Δs`` →
@@ -43,7 +44,7 @@ from percussion.discrete import discretize
 from percussion.scenario import InteriorPointSettings, ScenarioError
 from percussion.solver import kernel_sets
 from percussion.solver.interior_point import ConeQPSolver
-from percussion.solver.kernel_sets import NumpyKernels, kernel_set
+from percussion.solver.kernel_sets import NumpyKernels
 from percussion.solver.velocity import VelocityStep
 
 kernels = pytest.importorskip("percussion.solver.kernels")
@@ -203,8 +204,8 @@ def test_the_kernels_setting_is_read_and_checked():
     assert InteriorPointSettings().kernels == "numba"
     with pytest.raises(ScenarioError, match=r'solver\.interior_point\.kernels = "cuda" is not a known kernel set.*numpy'):
         make(SMALL_BAR, solver={"interior_point": {"kernels": "cuda"}})
-    with pytest.raises(ValueError, match="unknown interior-point kernels 'cuda'"):
-        kernel_set("cuda", None)
+    with pytest.raises(ValueError, match=r"InteriorPointSettings\.kernels: 'cuda' is not a known kernel set; known: numba, numpy"):
+        InteriorPointSettings(kernels="cuda")
 
 
 def test_without_numba_the_numpy_kernels_run_with_a_warning(monkeypatch):
