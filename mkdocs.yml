@@ -23,6 +23,7 @@ nav:
   - Temperature: thermal.md
   - Performance: performance.md
   - Troubleshooting: troubleshooting.md
+  - Developing: developing.md
   - API reference:
       - Overview: api/index.md
       - percussion.api: api/api.md
