@@ -76,6 +76,7 @@ def default_run(tmp_path_factory):
     return code, out, json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_the_default_run_writes_the_temperature(default_run):
     code, out, s = default_run
     assert code == 0 and s["scenario"] == "falling-bar"

@@ -132,6 +132,7 @@ def test_show_output_is_a_loadable_scenario(tmp_path, capsys):
     assert to_dict(load(path)) == to_dict(load("falling-bar"))
 
 
+@pytest.mark.slow
 def test_a_sweep_case_runs_what_percussion_run_runs(tmp_path):
     """The child process of a sweep case (``percussion.studies.child``, run in its case
     folder) and ``percussion run`` call one function: the same files, the same summary,

@@ -98,7 +98,7 @@ q_path = [2.0, 1.01]
 """
 
 
-@pytest.mark.parametrize("k, warned", [(0.1, True), (4.5e7, False)])
+@pytest.mark.parametrize("k, warned", [(0.1, True), pytest.param(4.5e7, False, marks=pytest.mark.slow)])
 def test_a_run_says_it_once(k, warned, tmp_path, capsys):
     """The tiny bar (20 × 2 cells, ``h̄ = sqrt(200 × 100) = 141 mm``): with the printed
     ``k`` one warning line in summary.json and on stderr; with ``k = 4.5e7``

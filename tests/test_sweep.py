@@ -104,6 +104,7 @@ def test_three_case_sweep_writes_three_folders_and_three_rows(three):
         assert "results in ./" in log  # the run's own line: its output folder is the case folder
 
 
+@pytest.mark.slow
 def test_the_regime_strip_names_the_unit_of_the_varied_key(three):
     from percussion.studies.regime_map import grid_figure, key_label, strip_figure
 
@@ -632,6 +633,7 @@ def _dask(*args, log):
                             start_new_session=True)
 
 
+@pytest.mark.slow
 def test_a_sweep_on_a_dask_scheduler_and_workers_survives_a_worker_killed_mid_case(tmp_path):
     """``dask scheduler`` and two ``dask worker`` processes (no nanny: the worker process
     is the command) on the loopback, as a user starts them; the sweep given

@@ -147,7 +147,7 @@ max_iterations = 30
 
 
 @pytest.mark.parametrize("case", ["rebounds: λs A = 20 m", "stops: λs A = 0.4 m"])
-@pytest.mark.parametrize("kind", ["triangles", "mixed"])
+@pytest.mark.parametrize("kind", ["triangles", pytest.param("mixed", marks=pytest.mark.slow)])
 def test_the_rigid_limit_on_a_split_rectangle(case, kind, tmp_path, capsys):
     """The block of test_solver's rigid limit on its rectangle cut into triangles (or
     half triangles, half quadrilaterals): the same rigid speed after the collision as the
