@@ -158,7 +158,7 @@ def _sweep(args) -> int:
 _CALIBRATE_HELP = """\
 Search the falling bar's uncertain parameters (obstacles' lambda_s, mu, lambda, w, c, k
 and a density scale; log-scaled ranges) for the set that best reproduces the paper's
-sequence (SPEC section 5), with Optuna (TPE, seeded). Each trial is two sweeps (heavy
+sequence (docs/paper-claims.md), with Optuna (TPE, seeded). Each trial is two sweeps (heavy
 and light bar over the paper's velocities, on Dask) into DIR/trials/<hash>/, scored by
 percussion.studies.claims (one term per claim, in [0, 1]; the score is their mean).
 Writes to DIR (default results/calibration/):
@@ -235,7 +235,7 @@ def _calibrate(args) -> int:
 _REPRODUCE_HELP = """\
 Run the paper's studies and write a report: the heavy and the light falling bar over the
 paper's speeds with the printed and the calibrated parameters, the mesh-objectivity
-study, the ring and the slab, and every claim of SPEC section 5 checked against them.
+study, the ring and the slab, and every claim of the paper (docs/paper-claims.md) checked against them.
 Writes to DIR (default results/reproduction/):
   report.md         the report, with its pictures in img/
   report.html       the same as one self-contained page (pictures embedded)

@@ -75,7 +75,7 @@ class Result:
 
     @property
     def objective(self) -> float:
-        """``J(U+, β+)`` with every term of SPEC §1."""
+        """``J(U+, β+)`` with every term of the paper's eq. 14–16."""
         return float(sum(self.objective_terms.values()))
 
     @cached_property

@@ -190,7 +190,7 @@ class DamageSettings:
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """The outer iteration (SPEC §3) and the starts.
+    """The outer iteration (the alternate minimization of docs/solver.md) and the starts.
 
     ``q_path``: the continuation in ``q`` (the last entry is the material's ``q``);
     ``tolerance``: relative change of ``J`` between outer iterations at which the final

@@ -1,5 +1,5 @@
 """``percussion calibrate``: search the falling bar's uncertain parameters for the set that
-best reproduces the paper's sequence (SPEC §5), with Optuna, each trial one sweep on Dask.
+best reproduces the paper's sequence (docs/paper-claims.md), with Optuna, each trial one sweep on Dask.
 
 A trial is a parameter set (:data:`PARAMETERS`: the obstacles' ``lambda_s``, ``mu``,
 ``lambda``, ``w``, ``c``, ``k`` and a density scale; the heavy bar has ``rho = 3e-5 ×
@@ -24,7 +24,7 @@ its sweeps' finished cases are in the folder of those parameters and are not run
 The sampler is Optuna's TPE (:func:`sampler`), whose random state for trial ``n`` is a
 function of ``seed`` and ``n`` (:func:`trial_seed`): a resumed study draws what the same
 study run by one command would have drawn, never again the points an earlier command drew. A
-new study first evaluates the printed parameters (SPEC §4; user attribute ``enqueued =
+new study first evaluates the printed parameters (docs/paper-claims.md; user attribute ``enqueued =
 "printed"``, so their score on the same mesh is in the study) and the best point of an
 earlier coarse search (``λs = 0.003``, the material constants × 0.015; ``enqueued =
 "earlier search"``).

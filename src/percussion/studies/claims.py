@@ -1,4 +1,4 @@
-"""The falling-bar sequence of the paper (SPEC §5) as a score on ``summary.json`` values.
+"""The falling-bar sequence of the paper (docs/paper-claims.md) as a score on ``summary.json`` values.
 
 Each claim of the paper about the heavy and the light falling bar is one **term** in
 ``[0, 1]`` (1 = the claim is met), computed by a stated rule from the ``summary.json``
