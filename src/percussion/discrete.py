@@ -36,6 +36,9 @@ class DiscreteProblem:
     contact_nodes: np.ndarray  # (n_c,) one row per (node, obstacle) pair
     contact_normals: np.ndarray  # (n_c, 2) outward normal N of the body (= −obstacle normal)
     contact_operator: sp.csr_matrix  # (n_c, 2n): U -> U·N at the contact nodes
+    contact_facets: np.ndarray  # (f, 2) the facets of contact_mass, obstacle by obstacle
+    contact_facet_cells: np.ndarray  # (f,) the cell of each contact facet
+    contact_facet_blocks: np.ndarray  # (f, 2, 2) its λn n nᵀ + λt (I − n nᵀ)
     external_load: np.ndarray  # (2n,) ∫_ΓP P·V
     clamped_dofs: np.ndarray
     free_dofs: np.ndarray
@@ -57,8 +60,9 @@ class DiscreteProblem:
         return float(self.rule.weights.sum())
 
     def strain_rate_at(self, U: np.ndarray) -> np.ndarray:
-        """``e = E((U + U-)/2)`` at the Gauss points, shape ``(n_points, 3)``."""
-        return (self.strain_rate @ (0.5 * (U + self.U_before))).reshape(-1, 3)
+        """``e = E((U + U-)/2)`` at the Gauss points, shape ``(n_points, n_strain)``
+        (``[Exx, Eyy, √2 Exy]`` in plane strain)."""
+        return (self.strain_rate @ (0.5 * (U + self.U_before))).reshape(self.rule.n_points, -1)
 
     def velocity_scale(self) -> float:
         """A velocity scale for nondimensionalization: ``max |U-|``, or the velocity the
@@ -100,15 +104,19 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
     n = mesh.n_nodes
     rule = op.gauss_rule(mesh)
     nodes = mesh.nodes
-    facets = mesh.boundary_facets
+    facets, facet_cells = op.boundary_facets(mesh)
 
-    def facets_within(node_set: np.ndarray) -> np.ndarray:
+    def within(node_set: np.ndarray) -> np.ndarray:
         inside = np.zeros(n, dtype=bool)
         inside[node_set] = True
-        return facets[inside[facets[:, 0]] & inside[facets[:, 1]]]
+        return inside[facets[:, 0]] & inside[facets[:, 1]]
+
+    def facets_within(node_set: np.ndarray) -> np.ndarray:
+        return facets[within(node_set)]
 
     contact_mass = sp.csr_matrix((2 * n, 2 * n))
     c_nodes, c_normals, c_owner = [], [], []
+    c_facets, c_facet_cells, c_blocks = [np.zeros((0, 2), dtype=np.int64)], [np.zeros(0, dtype=np.int64)], [np.zeros((0, 2, 2))]
     for i, obstacle in enumerate(scenario.obstacles):
         touching = contact_nodes(mesh, obstacle)
         if len(facets_within(touching)) == 0:
@@ -126,6 +134,10 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         nn = np.outer(normal, normal)
         block = obstacle.normal_constant * nn + obstacle.tangential_constant * (np.eye(2) - nn)
         contact_mass = contact_mass + sp.kron(op.facet_mass(nodes, facets_within(touching), n), block, format="csr")
+        mine = within(touching)
+        c_facets.append(facets[mine])
+        c_facet_cells.append(facet_cells[mine])
+        c_blocks.append(np.broadcast_to(block, (int(mine.sum()), 2, 2)))
     c_nodes = np.concatenate(c_nodes) if c_nodes else np.zeros(0, dtype=np.int64)
     c_normals = np.concatenate(c_normals) if c_normals else np.zeros((0, 2))
     c_owner = np.concatenate(c_owner) if c_owner else np.zeros(0, dtype=np.int64)
@@ -175,6 +187,9 @@ def discretize(scenario: Scenario, mesh: QuadMesh | None = None, beta_before=Non
         contact_nodes=c_nodes,
         contact_normals=c_normals,
         contact_operator=contact_operator,
+        contact_facets=np.concatenate(c_facets),
+        contact_facet_cells=np.concatenate(c_facet_cells),
+        contact_facet_blocks=np.concatenate(c_blocks),
         external_load=load,
         clamped_dofs=np.nonzero(clamped)[0],
         free_dofs=np.nonzero(~clamped)[0],

@@ -33,7 +33,9 @@ __all__ = [
     "mean_divergence",
     "mean_divergence_local",
     "facet_mass",
+    "facet_mass_local",
     "facet_load",
+    "boundary_facets",
 ]
 
 _REF = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
@@ -169,13 +171,27 @@ def mean_divergence(rule: GaussRule) -> sp.csr_matrix:
     return sp.csr_matrix((mean_divergence_local(rule).ravel(), (rows, cols)), shape=(m, 2 * rule.n_nodes))
 
 
+def facet_mass_local(nodes: np.ndarray, facets: np.ndarray) -> np.ndarray:
+    """``(f, 2, 2)``: ``∫_f N_a N_b`` on each 2-node facet, ``ℓ/6 [[2,1],[1,2]]``."""
+    length = np.linalg.norm(nodes[facets[:, 1]] - nodes[facets[:, 0]], axis=1)
+    return length[:, None, None] / 6.0 * np.array([[2.0, 1.0], [1.0, 2.0]])[None]
+
+
 def facet_mass(nodes: np.ndarray, facets: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Scalar boundary mass ``∫_Γ N_a N_b`` on the given 2-node facets: ``ℓ/6 [[2,1],[1,2]]``."""
+    """Scalar boundary mass ``∫_Γ N_a N_b`` on the given 2-node facets (:func:`facet_mass_local`)."""
     if len(facets) == 0:
         return sp.csr_matrix((n_nodes, n_nodes))
-    length = np.linalg.norm(nodes[facets[:, 1]] - nodes[facets[:, 0]], axis=1)
-    ke = length[:, None, None] / 6.0 * np.array([[2.0, 1.0], [1.0, 2.0]])[None]
-    return _assemble(facets, ke, n_nodes)
+    return _assemble(facets, facet_mass_local(nodes, facets), n_nodes)
+
+
+def boundary_facets(mesh: QuadMesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(facets (f, 2), cell (f,))``: each boundary edge (as ``mesh.boundary_facets``,
+    the body on its left) and the cell it belongs to."""
+    e = mesh.edges.reshape(-1, 2)
+    key = np.sort(e, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    on = np.flatnonzero(counts[inverse.ravel()] == 1)
+    return e[on], on // mesh.edges.shape[1]
 
 
 def facet_load(nodes: np.ndarray, facets: np.ndarray, traction, n_nodes: int) -> np.ndarray:

@@ -9,27 +9,32 @@ with the kinetic energies ``K∓ = ½∫ρ|U∓|²``, the volume dissipation
 dissipation ``D_contact = ∫∂Ω1 λs |U+ + U-|²/2 + Σ r_N N·(U+ + U-)/2`` and the work of the
 external percussion ``W_ext = ∫ΓP P·(U+ + U-)/2``. Both dissipations are ≥ 0, so with no
 external percussion ``K+ ≤ K-``. The discrepancy measures how well the balance holds.
+
+The parts come from the terms of ``J`` (:mod:`percussion.functional.terms`): the contact
+term's work and the external term's supplied work; the volume dissipation is the work of
+the solver's stress (the multiplier of the strain-rate terms together, which no term's
+formula gives at a rigid point) and ``r_N``'s work is the contact multiplier's.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..functional import Functional, stress_work
 from ..result import Result
 
 __all__ = ["energy_balance"]
 
 
 def energy_balance(result: Result) -> dict:
+    """``K- + W_ext = K+ + D_vol + D_contact`` at ``result`` (module docstring)."""
     p = result.problem
-    U, Um = result.U, p.U_before
-    mean = 0.5 * (U + Um)
-    e = p.strain_rate_at(U)
-    volume = float(p.weights @ np.einsum("gi,gi->g", result.stress, e))
-    contact = float(mean @ (p.contact_mass @ (U + Um))) + float(
-        result.contact_reaction @ (p.contact_operator @ mean)
-    )
-    external = float(p.external_load @ mean)
+    U = result.U
+    mean = 0.5 * (U + p.U_before)
+    J = Functional.of(p, result.q)
+    volume = float(np.sum(stress_work(p, U, result.stress)))
+    contact = J.term("contact").energy(U, result.beta).work + float(result.contact_reaction @ (p.contact_operator @ mean))
+    external = J.term("external_work").energy(U, result.beta).supplied
     before, after = result.kinetic_energy_before, result.kinetic_energy_after
     gap = before + external - after - volume - contact
     scale = max(before + abs(external), after, 1e-300)

@@ -19,6 +19,11 @@ Per unit volume, with ``e = E((U+ + U-)/2)`` and ``[β] = β+ − β-``:
 * ``ξ[β]``: the work of the reaction ``ξ ∈ ∂I(β+)`` of ``β ≥ 0`` (eq. 19 and 23), where
   ``β+ = 0``: from the discrete damage equation, ``ξ_i = −g_i/2`` with ``g = ∂J/∂β``.
 
+Each part is the heat of a term of ``J`` (:meth:`percussion.functional.Term.energy`):
+the Norton–Hoff term's ``damage_drive``, the damage viscosity's, the damage gradient's,
+the contact term's; ``Σ:e`` is the work of the solver's stress (the multiplier of the
+strain-rate terms together) and ``ξ[β]`` that of the damage bound's multiplier.
+
 Not heat: the cohesion ``w(1 − β)`` (eq. 14; ``2w(1 − β)`` in ``J``): its work
 ``−w[β]`` is exactly the change of the free energy, energy stored in the broken bonds
 (new surface), not released as heat. Because the damage equation makes the total work
@@ -38,8 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..functional import cohesion, damage_gradient
+from ..functional import Functional, stress_work
 from ..mesh import contact_nodes
+from ..operators import boundary_facets
 from ..result import Result
 from ..scenario import Thermal
 from .energy import energy_balance
@@ -78,15 +84,6 @@ class Temperature:
     thermal: Thermal
 
 
-def _boundary_edges(mesh) -> tuple[np.ndarray, np.ndarray]:
-    """``(facets (f, 2), cell (f,))``: each boundary edge and the cell it belongs to."""
-    e = mesh.edges.reshape(-1, 2)
-    key = np.sort(e, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    on = np.flatnonzero(counts[inverse.ravel()] == 1)
-    return e[on], on // 4
-
-
 def _node_cell_weights(problem, nodes: np.ndarray):
     """``W (len(nodes), m)``: the share ``∫_K φ_i / ∫ φ_i`` of each node's support in each cell."""
     import scipy.sparse as sp
@@ -102,19 +99,19 @@ def _node_cell_weights(problem, nodes: np.ndarray):
     return sp.diags(1.0 / total) @ W
 
 
-def _contact_heat(result: Result) -> tuple[np.ndarray, np.ndarray]:
-    """Per cell, the heat dissipated on its contact facets, ``λs|U+ + U-|²/2`` (with
-    ``lambda_n``, ``lambda_t``) per facet plus each contact node's ``r_N N·(U+ + U-)/2``
-    shared among its contact facets by length (the cells holding the node when it has
-    none); and which cells touch a contact."""
+def _contact_heat(result: Result, functional: Functional | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the heat dissipated on its contact facets: the contact term's heat
+    (``λs|U+ + U-|²/2``, with ``lambda_n``, ``lambda_t``, per facet) plus each contact
+    node's ``r_N N·(U+ + U-)/2`` shared among its contact facets by length (the cells
+    holding the node when it has none); and which cells touch a contact."""
     p = result.problem
     mesh = p.mesh
-    m = mesh.n_cells
-    s = (result.U + p.U_before).reshape(-1, 2)
-    mean = 0.5 * s
-    out = np.zeros(m)
-    touching = np.zeros(m, dtype=bool)
-    facets, owner = _boundary_edges(mesh)
+    J = Functional.of(p, result.q) if functional is None else functional
+    out = J.term("contact").energy(result.U, result.beta).heat["contact"].copy()
+    mean = 0.5 * (result.U + p.U_before).reshape(-1, 2)
+    touching = np.zeros(mesh.n_cells, dtype=bool)
+    touching[p.contact_facet_cells] = True
+    facets, owner = boundary_facets(mesh)
     reaction_work = result.contact_reaction * np.einsum("ij,ij->i", p.contact_normals, mean[p.contact_nodes])
     row = 0
     for obstacle in result.scenario.obstacles:
@@ -125,17 +122,7 @@ def _contact_heat(result: Result) -> tuple[np.ndarray, np.ndarray]:
         inside[nodes] = True
         mine = inside[facets[:, 0]] & inside[facets[:, 1]]
         f, cells = facets[mine], owner[mine]
-        normal = np.asarray(obstacle.normal, dtype=float)
-        normal = normal / np.linalg.norm(normal)
-        nn = np.outer(normal, normal)
-        block = obstacle.normal_constant * nn + obstacle.tangential_constant * (np.eye(2) - nn)
         length = np.linalg.norm(mesh.nodes[f[:, 1]] - mesh.nodes[f[:, 0]], axis=1)
-        sa, sb = s[f[:, 0]], s[f[:, 1]]
-        # ½ Σ_ab M_ab s_a·B s_b with M = ℓ/6 [[2, 1], [1, 2]]
-        quad = (2 * np.einsum("fi,ij,fj->f", sa, block, sa) + 2 * np.einsum("fi,ij,fj->f", sb, block, sb)
-                + 2 * np.einsum("fi,ij,fj->f", sa, block, sb))
-        np.add.at(out, cells, 0.5 * length / 6.0 * quad)
-        touching[cells] = True
         work = reaction_work[rows]
         # each node's r_N work onto its facets in proportion to ∫_f φ_i = ℓ/2
         local = np.full(mesh.n_nodes, -1)
@@ -161,49 +148,38 @@ def contact_cells(result: Result) -> np.ndarray:
     return _contact_heat(result)[1]
 
 
+#: the parts of the volume heat, from the terms' heat (``stress_work`` replaced by the work
+#: of the solver's stress) and the damage bound's reaction
+VOLUME_PARTS = ("stress_work", "damage_viscosity", "damage_drive", "damage_gradient", "damage_bound_reaction")
+#: the stored energies reported: the terms that store free energy
+STORED = {"cohesion": "cohesion", "gradient": "damage_gradient"}
+
+
 def heat(result: Result) -> Heat:
     """The heat released in each cell (module docstring), with ``q`` = ``result.q``."""
     p = result.problem
-    mat = p.material
     m = p.mesh.n_cells
-    q = result.q
-    e = p.strain_rate_at(result.U)
-    norm = np.linalg.norm(e, axis=1)
-    jump = result.beta - p.beta_before  # [β] ≤ 0
-    jump_g = p.interpolation @ jump
-    w = p.weights
-    stress_work = w * np.einsum("gi,gi->g", result.stress, e)  # Σ:e, the pressure does no work
-    viscosity = w * mat.c * jump_g**2  # c [β]², paper eq. 19 times [β]
-    drive = w * (mat.mu / (2.0 * q)) * norm**q * jump_g  # (μ/2q)||e||^q [β] ≤ 0
-    grad = np.einsum("cgai,ca->cgi", p.rule.grad, jump[p.mesh.cells])  # grad [β] at the Gauss points
-    gradient = 0.5 * mat.k * (w.reshape(m, 4) * np.einsum("cgi,cgi->cg", grad, grad)).sum(axis=1)
+    J = Functional.of(p, result.q)
+    energies = {t.name: t.energy(result.U, result.beta) for t in J.terms if t.name not in ("kinetic", "contact")}
+    cells = {name: np.zeros(m) for name in VOLUME_PARTS}
+    for energy in energies.values():
+        for name, per_cell in energy.heat.items():
+            cells[name] = cells[name] + per_cell
+    per_cell = lambda a: a.reshape(m, -1).sum(axis=1)  # noqa: E731 - Q1-P0: a cell is its Gauss points
+    # Σ:e with the solver's stress: at rigid points the multiplier, which no term gives
+    cells["stress_work"] = per_cell(stress_work(p, result.U, result.stress))
     # the reaction of β ≥ 0 where β+ = 0: ξ_i [β]_i = −(g_i / 2)(β+_i − β-_i), g = ∂J/∂β (J = 2 × the
     # physical potentials, so the physical damage force is g/2)
-    g = (
-        2.0 * mat.c * (p.damage_mass @ jump)
-        + p.interpolation.T @ (w * (mat.mu / q) * norm**q)
-        + 2.0 * mat.k * (p.damage_stiffness @ result.beta)
-        - 2.0 * mat.w * np.asarray(p.damage_mass.sum(axis=1)).ravel()
-    )
+    jump = result.beta - p.beta_before
+    g = J.damage_gradient(result.U, result.beta)
     at_zero = np.flatnonzero((result.beta <= 0.0) & (jump < 0.0))
-    reaction = np.zeros(m)
     if at_zero.size:
-        reaction = _node_cell_weights(p, at_zero).T @ (-0.5 * g[at_zero] * jump[at_zero])
-    per_cell = lambda a: a.reshape(m, 4).sum(axis=1)  # noqa: E731 - Q1-P0: a cell is its Gauss points
-    volume = per_cell(stress_work + viscosity + drive) + gradient + reaction
-    contact, touching = _contact_heat(result)
-    parts = {
-        "stress_work": float(stress_work.sum()),
-        "damage_viscosity": float(viscosity.sum()),
-        "damage_drive": float(drive.sum()),
-        "damage_gradient": float(gradient.sum()),
-        "damage_bound_reaction": float(reaction.sum()),
-    }
-    # [∫Ψ], Ψ = w(1 − β) + (k/2)|grad β|²: half the J terms 2w(1 − β) and k|grad β|²
-    stored = {
-        "cohesion": 0.5 * (cohesion(p, result.beta) - cohesion(p, p.beta_before)),
-        "gradient": 0.5 * (damage_gradient(p, result.beta) - damage_gradient(p, p.beta_before)),
-    }
+        cells["damage_bound_reaction"] = _node_cell_weights(p, at_zero).T @ (-0.5 * g[at_zero] * jump[at_zero])
+    volume = sum(cells[name] for name in VOLUME_PARTS)
+    contact, touching = _contact_heat(result, J)
+    parts = {name: float(cells[name].sum()) for name in VOLUME_PARTS}
+    # [∫Ψ], Ψ = w(1 − β) + (k/2)|grad β|²: the energy the cohesion and the damage gradient store
+    stored = {key: float(np.sum(energies[name].stored)) if name in energies else 0.0 for key, name in STORED.items()}
     return Heat(volume=volume, contact=contact, parts=parts, stored=stored, contact_cell=touching)
 
 

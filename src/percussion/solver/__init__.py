@@ -47,7 +47,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..discrete import DiscreteProblem
-from ..functional import objective
+from ..functional import Functional, objective
 from .checkpoint import Checkpoint, CheckpointError, SolverState, load_checkpoint, mesh_fingerprint, save_checkpoint
 from .continuation import SolveOutput, SolverFailure, initial_state, run_continuation
 from .factorization import FactorizationUnavailable, check_factorization, resolve
@@ -129,7 +129,7 @@ def solve_problem(
     names = list(dict.fromkeys(settings.starts if starts is None else starts))
     if len(q_path) == 1 and "continuation" in names and "direct" in names:
         names.remove("direct")  # the same path twice
-    if problem.material.lam == 0 and "homotopy" in names and ({"direct", "continuation"} & set(names)):
+    if not Functional.of(problem).has_concave and "homotopy" in names and ({"direct", "continuation"} & set(names)):
         names.remove("homotopy")  # without the concave term the floor does nothing: 'direct' again
     if coarse is None and "coarse" in names:
         names.remove("coarse")  # no coarser mesh given

@@ -21,13 +21,13 @@ every outer iteration the state is written to a checkpoint.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from ..discrete import DiscreteProblem
-from ..functional import objective, strain_rate_norm
+from ..functional import Functional, strain_rate_norm
 from .checkpoint import SolverState
 from .damage import DamageStep
 from .interior_point import IPMStatus
@@ -99,9 +99,9 @@ def run_continuation(
     floor, the velocity step's route, status, iterations and last residuals, the damage
     step's status)."""
     t0 = time.perf_counter() - state.elapsed_s
-    damage = DamageStep(problem, settings.damage)
+    functional = Functional.of(problem)
+    damage = DamageStep(functional, settings.damage)
     es = problem.velocity_scale() / problem.mesh.h
-    convex_problem = replace(problem, material=replace(problem.material, lam=0.0))
     while state.stage < len(state.q_path):
         final = state.stage == len(state.q_path) - 1
         if state.stage_done:
@@ -116,11 +116,11 @@ def run_continuation(
         q = state.q
         tol = settings.tolerance if final else max(settings.tolerance, settings.stage_tolerance)
         limit = settings.max_iterations if final else settings.stage_max_iterations
-        # the convex stages of the 'convex' start: the same problem without the concave term
-        stage_problem = convex_problem if state.stage < state.convex_stages else problem
-        # the floor only matters for the concave term: without it (λ = 0) it is reached
-        no_floor = stage_problem.material.lam == 0
-        step = VelocityStep(stage_problem, q, settings)
+        # the convex stages of the 'convex' start: J without its concave term
+        stage = (functional.convex() if state.stage < state.convex_stages else functional).at_q(q)
+        # the floor only matters for the concave term: without it, it is reached
+        no_floor = not stage.has_concave
+        step = VelocityStep(stage, q, settings)
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
@@ -133,7 +133,7 @@ def run_continuation(
                 exact = final and (_at_floor(state.floor, settings) or no_floor)
                 tol_ip = None if exact else settings.interior_point.rough_tolerance
                 sol = step.solve(beta, tangent, U_guess=U, warm=warm, tol=tol_ip)
-                U_new, dmg, J = _damage_and_objective(stage_problem, damage, sol, q, beta)
+                U_new, dmg, J = _damage_and_objective(stage, damage, sol, q, beta)
                 if (
                     sol.route in (VelocityRoute.INTERIOR_POINT, VelocityRoute.INTERIOR_POINT_REFINED)
                     and sol.status is IPMStatus.ALMOST_SOLVED
@@ -146,12 +146,12 @@ def run_continuation(
                     sol = step.solve_clarabel(beta, tangent, VelocityRoute.CLARABEL_REDO)
                     sol.ip_iterations = stalled.ip_iterations
                     sol.note = f"an almost-solved interior point raised J by {(J - state.objective_previous) / abs(state.objective_previous):.1e}"
-                    U_new, dmg, J = _damage_and_objective(stage_problem, damage, sol, q, beta)
+                    U_new, dmg, J = _damage_and_objective(stage, damage, sol, q, beta)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
             U, beta = U_new, dmg.beta
             _check_finite(where, U, beta, J)
-            kkt = kkt_residual(stage_problem, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
+            kkt = kkt_residual(stage, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
             change = abs(state.objective_previous - J) / max(abs(J), 1e-300)
             state.iteration += 1
             record = {
@@ -224,10 +224,11 @@ def _at_floor(floor: float, settings: SolverSettings) -> bool:
     return floor <= settings.floor_min * (1 + 1e-9)
 
 
-def _damage_and_objective(problem, damage, sol, q, beta):
-    """The damage step after the velocity step ``sol`` (from ``beta``), and ``J`` there."""
-    dmg = damage.solve(strain_rate_norm(problem, sol.U), q, beta)
-    return sol.U, dmg, objective(problem, sol.U, dmg.beta, q)
+def _damage_and_objective(functional: Functional, damage, sol, q, beta):
+    """The damage step after the velocity step ``sol`` (from ``beta``), and ``functional``
+    (the stage's ``J`` at ``q``) there."""
+    dmg = damage.solve(strain_rate_norm(functional.problem, sol.U), q, beta)
+    return sol.U, dmg, functional.value(sol.U, dmg.beta)
 
 
 def _check_finite(where: str, U, beta, J) -> None:

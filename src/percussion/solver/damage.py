@@ -1,16 +1,17 @@
 """The damage step: ``β+`` for a fixed velocity, solved exactly.
 
-With ``U`` fixed, the ``β``-dependent part of ``J`` is the convex quadratic
+With ``U`` fixed, ``J`` is a convex quadratic in ``β`` — in SPEC §1's terms
 
-``Jβ(β) = ∫ (μ/q) β ||e||^q + c (β − β-)² + k |grad β|² − 2w β``
+``Jβ(β) = ∫ (μ/q) β ||e||^q + c (β − β-)² + k |grad β|² − 2w β`` (+ constants)
 
-(the ``(2μ/q)(β-/2)||e||^q`` and ``2w`` parts are constants), minimized over
-``0 ≤ β ≤ β-`` at the nodes. Its optimality system is eq. 29–30 in weak form,
-``c(β − β-) − kΔβ + ∂I ∋ w − (μ/2q)||e||^q``, ``∂β/∂N = 0``. In matrix form:
-minimize ``½ βᵀHβ + lᵀβ`` with ``H = 2(c Mβ + k Kβ)`` and
-``l = Nᵀ W (μ/q)||e||^q − 2c Mβ β- − 2w Mβ 1``. It is solved by a primal–dual
-active-set method (a semismooth Newton method on ``β = clip(β − (Hβ + l)/diag H)``),
-which terminates with the exact solution once the active sets repeat.
+— minimized over ``0 ≤ β ≤ β-`` at the nodes. Its optimality system is eq. 29–30 in
+weak form, ``c(β − β-) − kΔβ + ∂I ∋ w − (μ/2q)||e||^q``, ``∂β/∂N = 0``. In matrix form:
+minimize ``½ βᵀHβ + lᵀβ``, ``H`` and ``l`` the sums of the terms' parts
+(:meth:`Functional.damage_hessian`, the terms' ``damage_gradient``; the strain-rate
+terms' part, the *drive*, is the only one that changes with ``U``). It is solved by a
+primal–dual active-set method (a semismooth Newton method on
+``β = clip(β − (Hβ + l)/diag H)``), which terminates with the exact solution once the
+active sets repeat.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..discrete import DiscreteProblem
+from ..functional import Functional, as_functional
 from ..scenario.settings import DamageSettings
 
 __all__ = ["DamageStep", "DamageSolution", "DamageStatus"]
@@ -48,27 +50,31 @@ class DamageSolution:
 
 
 class DamageStep:
-    """Prepared box-constrained quadratic problem of the damage step.
+    """Prepared box-constrained quadratic problem of the damage step of ``functional`` (a
+    :class:`Functional`, or a problem: its whole ``J``).
 
     ``H`` and :meth:`linear_term` give the problem in ``β``; it is solved for the
-    increment ``δ = β − β-`` (``−β- ≤ δ ≤ 0``), whose gradient
-    ``Hδ + g0``, ``g0 = Hβ- + l = 2k Kβ β- − 2w Mβ 1 + Nᵀ W (μ/q)||e||^q``, has no
+    increment ``δ = β − β-`` (``−β- ≤ δ ≤ 0``), whose gradient ``Hδ + g0``, ``g0`` the
+    terms' ``∂J/∂β`` at ``β-`` (``2k Kβ β- − 2w Mβ 1 + Nᵀ W (μ/q)||e||^q``), has no
     cancellation between the large ``c`` terms: the step stays exact for any ``c``."""
 
-    def __init__(self, problem: DiscreteProblem, settings: DamageSettings | None = None) -> None:
-        self.problem = problem
+    def __init__(self, functional: Functional | DiscreteProblem, settings: DamageSettings | None = None) -> None:
+        self.functional = as_functional(functional)
+        self.problem = problem = self.functional.problem
         self.settings = settings or DamageSettings()
-        mat = problem.material
-        self.H = (2.0 * (mat.c * problem.damage_mass + mat.k * problem.damage_stiffness)).tocsr()
+        self.H = self.functional.damage_hessian()
         self.diag = self.H.diagonal()
-        self.mass_row_sums = np.asarray(problem.damage_mass.sum(axis=1)).ravel()
-        self.l_const = -2.0 * mat.c * (problem.damage_mass @ problem.beta_before) - 2.0 * mat.w * self.mass_row_sums
-        self.g0_const = 2.0 * mat.k * (problem.damage_stiffness @ problem.beta_before) - 2.0 * mat.w * self.mass_row_sums
+        # the terms that do not see the strain rate: ∂J/∂β at β = 0 (l) and at β- (g0)
+        self.l_const = self._fixed(np.zeros(problem.n_nodes))
+        self.g0_const = self._fixed(problem.beta_before)
         self.upper = problem.beta_before
 
+    def _fixed(self, beta: np.ndarray) -> np.ndarray:
+        g = self.functional.damage_gradient_fixed(beta)
+        return np.zeros(self.problem.n_nodes) if g is None else g
+
     def _drive(self, strain_norm: np.ndarray, q: float) -> np.ndarray:
-        p = self.problem
-        return p.interpolation.T @ (p.weights * (p.material.mu / q) * strain_norm**q)
+        return self.functional.at_q(q).damage_drive(strain_norm)
 
     def linear_term(self, strain_norm: np.ndarray, q: float) -> np.ndarray:
         """``l = Nᵀ W (μ/q)||e||^q − 2c Mβ β- − 2w Mβ 1`` (the problem ``½βᵀHβ + lᵀβ``)."""

@@ -4,13 +4,15 @@ At a solution ``(U, β)`` with multipliers ``p ≥ 0`` (cell pressure), ``r_N �
 (contact reaction) and Gauss-point stresses ``Σ_g``:
 
 * momentum balance (weak eq. 26–28 with eq. 21): on the free dofs
-  ``ρM(U − U-) + MΓ(U + U-) − F + Σ_g w_g B_gᵀ Σ_g − Dᵀ(|K| p) + Cᵀ r_N = 0``;
-* constitutive law (eq. 18): where ``e_g ≠ 0``,
-  ``Σ_g = λ||e||^(r−2) e + μ b ||e||^(q−2) e`` (``b = (β- + β)/2``); where the point is
-  rigid (``||e_g|| ≤ rigid_tol · V/h̄``) ``Σ_g`` is any element of the subdifferential:
-  unbounded for ``λ > 0`` (infinite slope of ``||e||^r``); for ``λ = 0`` the stresses of
-  the points with ``||e|| ≤ rigid_tol · V/h̄``, the ball ``||Σ|| ≤ μ b (rigid_tol V/h̄)^(q−1)``
-  (``μ b`` for ``q = 1``) — the multiplier found by the solver is projected on it;
+  ``∂J/∂U`` of the terms quadratic in ``U`` (``ρM(U − U-) + MΓ(U + U-) − F``)
+  ``+ Σ_g w_g B_gᵀ Σ_g − Dᵀ(|K| p) + Cᵀ r_N = 0``;
+* constitutive law (eq. 18): where ``e_g ≠ 0``, ``Σ_g`` is the sum of the stresses of
+  the terms of ``||e||`` (:meth:`Functional.stress`; ``λ||e||^(r−2) e + μ b ||e||^(q−2) e``,
+  ``b = (β- + β)/2``); where the point is rigid (``||e_g|| ≤ rigid_tol · V/h̄``) ``Σ_g`` is
+  any element of the subdifferential: unbounded with the concave term (infinite slope of
+  ``||e||^r``); without it, the ball of the terms' ``rigid_radius``
+  (``||Σ|| ≤ μ b (rigid_tol V/h̄)^(q−1)``, ``μ b`` for ``q = 1``) — the multiplier found by
+  the solver is projected on it;
 * complementarity: ``p · mean div(U + U-) = 0``, ``r_N · U·N = 0``;
 * damage (eq. 29): ``β`` minimizes the damage step's quadratic on ``[0, β-]``.
 
@@ -24,54 +26,39 @@ from __future__ import annotations
 import numpy as np
 
 from ..discrete import DiscreteProblem
+from ..functional import Functional, as_functional
 from ..scenario.settings import SolverSettings
 
 __all__ = ["constitutive_stress", "kkt_residual"]
 
 
-def constitutive_stress(problem: DiscreteProblem, U, beta, q: float, stress_guess, rigid_tol: float, velocity_scale: float):
+def constitutive_stress(functional: Functional | DiscreteProblem, U, beta, q: float, stress_guess, rigid_tol: float,
+                        velocity_scale: float):
     """``Σ_g`` from the constitutive law at non-rigid points, the projected multiplier
-    ``stress_guess`` at rigid ones. Returns ``(stress, rigid_mask)``."""
-    mat = problem.material
-    e = problem.strain_rate_at(U)
-    t = np.linalg.norm(e, axis=1)
-    b = problem.interpolation @ (0.5 * (problem.beta_before + beta))
-    rigid = t <= rigid_tol * velocity_scale / problem.mesh.h
-    ts = np.where(rigid, 1.0, t)
-    coef = mat.mu * b * ts ** (q - 2.0)
-    if mat.lam > 0:
-        coef = coef + mat.lam * ts ** (mat.r - 2.0)
-    stress = coef[:, None] * e
-    guess = np.asarray(stress_guess)
-    if mat.lam > 0:
-        at_rigid = guess
-    else:
-        # {Σ = μ b ||e||^(q−2) e : ||e|| ≤ t_r} is the ball of radius μ b t_r^(q−1)
-        # (μ b for q = 1): "rigid to the tolerance t_r" admits these stresses
-        t_r = rigid_tol * velocity_scale / problem.mesh.h
-        radius = mat.mu * b * t_r ** (q - 1.0)
-        norm = np.linalg.norm(guess, axis=1)
-        at_rigid = guess * np.minimum(1.0, radius / np.maximum(norm, 1e-300))[:, None]
-    stress[rigid] = at_rigid[rigid]
-    return stress, rigid
+    ``stress_guess`` at rigid ones (:meth:`Functional.stress`). Returns ``(stress, rigid_mask)``."""
+    J = as_functional(functional, q)
+    return J.stress(U, beta, stress_guess, rigid_tol * velocity_scale / J.problem.mesh.h)
 
 
 def kkt_residual(
-    problem: DiscreteProblem, U, beta, q, stress_guess, pressure, reaction, damage_step, rigid_tol=SolverSettings.kkt_rigid
+    functional: Functional | DiscreteProblem, U, beta, q, stress_guess, pressure, reaction, damage_step,
+    rigid_tol=SolverSettings.kkt_rigid
 ) -> dict:
-    """The parts of the stationarity residual (see module docstring) and their max;
-    ``rigid_tol`` is :attr:`SolverSettings.kkt_rigid`."""
+    """The parts of the stationarity residual (see module docstring) and their max, of
+    ``functional`` (a :class:`Functional`, or a problem: its whole ``J``) at the exponent
+    ``q``; ``rigid_tol`` is :attr:`SolverSettings.kkt_rigid`."""
+    J = as_functional(functional, q)
+    problem = J.problem
     mat = problem.material
     V = problem.velocity_scale()
-    stress, rigid = constitutive_stress(problem, U, beta, q, stress_guess, rigid_tol, V)
+    stress, rigid = constitutive_stress(J, U, beta, q, stress_guess, rigid_tol, V)
     w = problem.weights
-    inertia = mat.rho * (problem.mass @ (U - problem.U_before))
-    contact = problem.contact_mass @ (U + problem.U_before) - problem.external_load
+    smooth = J.force(U, beta, smooth_only=True)  # the terms quadratic in U: a formula everywhere
     internal = problem.strain_rate.T @ (w[:, None] * stress).ravel()
     areas = problem.mesh.cell_areas
     pressure_force = -(problem.mean_divergence.T @ (areas * pressure))
     reaction_force = problem.contact_operator.T @ reaction
-    forces = [inertia + contact, internal, pressure_force, reaction_force]
+    forces = [smooth, internal, pressure_force, reaction_force]
     free = problem.free_dofs
     residual = sum(forces)[free]
     scale = sum(np.linalg.norm(f[free]) for f in forces)

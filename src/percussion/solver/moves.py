@@ -41,6 +41,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..discrete import DiscreteProblem
+from ..functional import Functional
 from ..pieces import Fragment, find_fragments
 from ..scenario.settings import SolverSettings
 from .checkpoint import SolverState
@@ -156,7 +157,7 @@ def polish(
     :func:`serial_local_solves`, with ``progress``); the first of a batch that lowers
     ``J`` is accepted and the later ones are dropped unrecorded, so the moves made, their
     records and the result are those of the one-at-a-time polish whatever ``batch`` is."""
-    if settings.moves <= 0 or problem.material.lam == 0:  # without the concave term nothing sticks
+    if settings.moves <= 0 or not Functional.of(problem).has_concave:  # without a concave term nothing sticks
         return None, []
     t0 = time.perf_counter()
     q = start.q

@@ -1,16 +1,19 @@
 """The velocity step: ``U+`` for a fixed damage, as one convex cone program.
 
-With ``β`` fixed, the only non-convex part of ``J`` is the concave term
-``(2λ/r)||e||^r``. It is replaced by its tangent at the current strain-rate norms
-``t̃_g`` (convex–concave procedure): ``(2λ/r)t^r ≤ (2λ/r)t̃^r + 2λ t̃^(r−1)(t − t̃)``, a
-majorizer that touches at ``t = t̃``. The step then minimizes, exactly, the convex problem
+With ``β`` fixed, the only non-convex part of ``J`` is its concave term. Each term of
+the functional (:mod:`percussion.functional.terms`) gives its part of the step: the
+terms quadratic in ``U`` (kinetic, contact, external work) their ``½UᵀAU + bᵀU``, the
+terms of ``t = ||e||`` their per-point cone form ``φ_g(t) = a_g t + b_g t^q`` (the
+concave term by its tangent at the current strain-rate norms ``t̃_g``, a majorizer that
+touches at ``t = t̃``: the convex–concave procedure). The step then minimizes, exactly,
+the convex problem
 
-``ρ/2|U−U-|²_M + λs/2|U+U-|²_MΓ − F·U + Σ_g w_g [2λ t̃_g^(r−1) t_g + (2μ/q) b_g t_g^q]``
+``½UᵀAU + bᵀU + Σ_g φ_g(t_g)``
 
 over ``U`` (free dofs) and ``t_g ≥ ||e_g(U)||`` (second-order cones), subject to
-``mean div(U + U-) ≥ 0`` per cell and ``U·N ≤ 0`` at the contact nodes; ``b_g`` is
-``(β- + β)/2`` at the Gauss points. Everything is nondimensionalized (velocities by
-``V``, strain rates by ``V/h̄``, ``J`` by ``ρV²|Ω|``) and built once per ``q``.
+``mean div(U + U-) ≥ 0`` per cell and ``U·N ≤ 0`` at the contact nodes. Everything is
+nondimensionalized (velocities by ``V``, strain rates by ``V/h̄``, ``J`` by ``ρV²|Ω|``)
+and built once per ``q``.
 
 Two solvers (``method``): the structured interior-point method of
 :mod:`.interior_point` (the default), with Clarabel as its fallback; or Clarabel alone,
@@ -33,6 +36,7 @@ import scipy.sparse as sp
 
 from .. import operators as op
 from ..discrete import DiscreteProblem
+from ..functional import Functional, as_functional
 from .interior_point import ConeQP, ConeQPSolver, IPMFailure, IPMStatus
 from ..scenario.settings import VELOCITY_SOLVERS, ClarabelSettings, SolverSettings
 
@@ -87,16 +91,18 @@ class VelocitySolution:
 
 
 class VelocityStep:
-    """Prepared conic program of the velocity step for one exponent ``q``; the solvers'
-    tolerances and limits come from ``settings`` (:class:`SolverSettings`)."""
+    """Prepared conic program of the velocity step of ``functional`` (a
+    :class:`Functional`, or a problem: its whole ``J``) for one exponent ``q``; the
+    solvers' tolerances and limits come from ``settings`` (:class:`SolverSettings`)."""
 
-    def __init__(self, problem: DiscreteProblem, q: float, settings: SolverSettings | None = None) -> None:
+    def __init__(self, functional: Functional | DiscreteProblem, q: float, settings: SolverSettings | None = None) -> None:
         settings = settings or SolverSettings()
         if settings.velocity_solver not in VELOCITY_SOLVERS:
             raise ValueError(
                 f"unknown velocity solver {settings.velocity_solver!r}; known: {', '.join(VELOCITY_SOLVERS)}"
             )
-        self.problem = problem
+        self.functional = as_functional(functional, float(q))
+        self.problem = problem = self.functional.problem
         self.q = float(q)
         mat = problem.material
         self.V = problem.velocity_scale()
@@ -113,13 +119,12 @@ class VelocityStep:
 
     def _cone_qp(self) -> ConeQP:
         """The step as the structured problem of :mod:`.interior_point` (same scaling)."""
-        p, mat = self.problem, self.problem.material
+        p = self.problem
         V, es, Js, h = self.V, self.es, self.Js, self.h
-        n2 = 2 * p.n_nodes
+        n2 = p.U_before.size
         clamped = np.zeros(n2, dtype=bool)
         clamped[p.clamped_dofs] = True
-        K = mat.rho * p.mass + p.contact_mass
-        g = -mat.rho * (p.mass @ p.U_before) + p.contact_mass @ p.U_before - p.external_load
+        K, g = self.functional.velocity_quadratic()  # ½UᵀKU + gᵀU of the terms quadratic in U
         D = p.mean_divergence
         C = p.contact_operator
         nodes = p.contact_nodes
@@ -127,7 +132,7 @@ class VelocityStep:
             P=((V**2 / Js) * K).tocsr(),
             c=(V / Js) * g,
             E=((V / (2 * es)) * p.strain_rate).tocsr(),
-            f=(p.strain_rate @ p.U_before).reshape(-1, 3) / (2 * es),
+            f=(p.strain_rate @ p.U_before).reshape(self.ng, -1) / (2 * es),
             E_local=(V / (2 * es)) * op.strain_rate_local(p.rule),
             cell_dofs=op.cell_dofs(p.mesh.cells),
             G=sp.vstack([h * D, -C], format="csr"),
@@ -212,12 +217,9 @@ class VelocityStep:
 
     def point_costs(self, beta: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scaled ``(a_g, b_g)`` of ``φ_g(t̂) = a_g t̂ + b_g t̂^q`` at each Gauss point: the
-        tangent slope ``2λ t̃^(r−1)`` and ``(2μ/q)(β- + β)/2``, times ``w_g``."""
-        p, mat, q = self.problem, self.problem.material, self.q
-        w = p.weights / self.Js
-        b = p.interpolation @ (0.5 * (p.beta_before + beta))
-        slope = 2.0 * mat.lam * tangent ** (mat.r - 1.0) if mat.lam > 0 else np.zeros(self.ng)
-        return w * self.es * slope, w * self.es**q * (2.0 * mat.mu / q) * b
+        terms' cone forms (:meth:`Functional.point_costs`) with the weights ``w_g/(ρV²|Ω|)``
+        and ``t = (V/h̄) t̂``."""
+        return self.functional.point_costs(beta, tangent, self.problem.weights / self.Js, self.es)
 
     def linear_cost(self, beta: np.ndarray, tangent: np.ndarray) -> np.ndarray:
         """Clarabel's linear objective for damage ``β`` and tangent points ``t̃_g``."""
