@@ -221,6 +221,31 @@ def test_heat_plus_stored_energy_is_the_work(J, problem, fields, name):
     assert scale > 0
 
 
+def test_the_stress_is_the_terms_and_the_projected_multiplier_at_rigid_points(J, problem, fields):
+    """Where ``||e|| > t_r``: the sum of the terms' stresses; where ``||e|| ≤ t_r``: the
+    multiplier, kept with the concave term (any stress), projected on the ball of radius
+    ``μ b t_r^(q−1)`` without it."""
+    U, beta = fields
+    t = strain_rate_norm(problem, U)
+    t_r = float(np.median(t))
+    guess = 1e3 * np.random.default_rng(12).standard_normal((problem.rule.n_points, 3))
+    e = problem.strain_rate_at(U)
+    for F in (J, J.convex()):
+        stress, rigid = F.stress(U, beta, guess, t_r)
+        np.testing.assert_array_equal(rigid, t <= t_r)
+        assert 0 < rigid.sum() < rigid.size
+        parts = sum(term.stress_coefficient(t, beta) for term in F.terms if term.strain_rate)
+        np.testing.assert_allclose(stress[~rigid], (parts[:, None] * e)[~rigid], rtol=1e-13)
+        if F.has_concave:
+            np.testing.assert_array_equal(stress[rigid], guess[rigid])
+        else:
+            radius = F.term("plastic_dissipation").rigid_radius(t_r, beta)[rigid]
+            assert np.all(np.linalg.norm(guess[rigid], axis=1) > radius)  # every multiplier outside the ball
+            np.testing.assert_allclose(np.linalg.norm(stress[rigid], axis=1), radius, rtol=1e-13)
+            np.testing.assert_allclose(stress[rigid] / np.linalg.norm(stress[rigid], axis=1)[:, None],
+                                       guess[rigid] / np.linalg.norm(guess[rigid], axis=1)[:, None], rtol=1e-12)
+
+
 # ----------------------------------------------------------------- the consumers of the terms
 
 
