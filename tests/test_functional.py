@@ -1,5 +1,6 @@
-"""Each term of ``J`` (SPEC §1, ``percussion.functional``) against a closed form worked
-out by hand, on a small distorted quadrilateral mesh.
+"""Each term of ``J`` (SPEC §1, ``percussion.functional``: the functions by name are views
+of the term objects of ``percussion.functional.terms``) against a closed form worked out
+by hand, on a small distorted quadrilateral mesh (the terms' other parts: test_terms).
 
 The mesh is 3 × 2 cells, none of them a parallelogram, with a straight bottom edge
 (``y = 0``, part of it on an obstacle) and a straight, slanted top edge (struck by a
@@ -13,22 +14,22 @@ the closed forms to rounding. Every number is non-round, so that no factor hides
 Mutations checked: each made in ``src/`` (a scratch copy), the tests run and seen to
 fail, the change undone.
 
-- ``functional.contact``: ``λs/2`` → ``λs/4``: test_contact_term_* (both), test_objective_*
-- ``functional.kinetic`` × 1.01: test_kinetic_energy_* (both), test_objective_*
-- ``functional.cohesion``: ``2w`` → ``w``: test_cohesion (both), test_objective_*
-- ``functional.damage_gradient``: ``k`` → ``2k``: test_damage_gradient_*, test_objective_*
-- ``functional.concave_dissipation``: exponent ``r`` → ``r + 0.01``: test_concave_*,
+- ``functional.terms.Contact.value``: ``λs/2`` → ``λs/4``: test_contact_term_* (both), test_objective_*
+- ``functional.terms.Kinetic.value`` × 1.01: test_kinetic_energy_* (both), test_objective_*
+- ``functional.terms.Cohesion.value``: ``2w`` → ``w``: test_cohesion (both), test_objective_*
+- ``functional.terms.DamageGradient.value``: ``k`` → ``2k``: test_damage_gradient_*, test_objective_*
+- ``functional.terms.ConcaveDissipation.value``: exponent ``r`` → ``r + 0.01``: test_concave_*,
   test_objective_*
-- ``functional.plastic_dissipation``: ``(β- + β)/2`` → ``β``: test_plastic_* (all four),
+- ``functional.terms.NortonHoffDissipation.value``: ``(β- + β)/2`` → ``β``: test_plastic_* (all four),
   test_objective_*
-- ``functional.external_work``: sign flipped: test_external_work_*, test_objective_*
-- ``functional.damage_viscosity``: ``c`` → ``c/2``: test_damage_viscosity (both),
+- ``functional.terms.ExternalWork.value``: sign flipped: test_external_work_*, test_objective_*
+- ``functional.terms.DamageViscosity.value``: ``c`` → ``c/2``: test_damage_viscosity (both),
   test_objective_*
 - ``operators.strain_rate``: ``√2 Exy`` → ``Exy``: test_concave_*, test_plastic_*,
   test_objective_*
 - ``operators.vector_mass``/``scalar_mass`` × 1.01: test_kinetic_energy_*,
   test_damage_viscosity, test_objective_*
-- ``operators.facet_mass`` lumped (``ℓ/2`` on the diagonal): test_contact_term_of_a_linear_velocity,
+- ``operators.facet_mass_local`` lumped (``ℓ/2`` on the diagonal): test_contact_term_of_a_linear_velocity,
   test_objective_* (a uniform field cannot tell)
 - ``operators.facet_load``: ``0.6 ℓ`` per node instead of ``ℓ/2``: test_external_work_*,
   test_objective_*

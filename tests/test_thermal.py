@@ -9,15 +9,16 @@ files written and read back.
 
 Mutations checked (each made in ``src/``, seen to make the named tests fail, undone):
 
-- ``post.thermal.heat``: ``c [β]²`` times 2; ``(μ/2q)`` as ``(μ/q)`` in the damage drive;
-  the reaction of ``β ≥ 0`` left out; its ``−0.5`` as ``+0.5``; the ``(k/2)|grad[β]|²``
-  term times 2 (on the slab, where ``k`` counts);
-  ``stress_work`` without the Gauss weights: test_heat_balances_the_dissipated_energy.
+- the terms' heat (``functional.terms``, summed by ``post.thermal.heat``): the damage
+  viscosity's ``c [β]²`` times 2; ``(μ/2q)`` as ``(μ/q)`` in the Norton–Hoff term's damage
+  drive; the damage gradient's ``(k/2)|grad[β]|²`` times 2 (on the slab, where ``k``
+  counts); ``functional.stress_work`` without the Gauss weights; in ``post.thermal.heat``
+  the reaction of ``β ≥ 0`` left out, its ``−0.5`` as ``+0.5``:
+  test_heat_balances_the_dissipated_energy.
 - ``post.thermal._contact_heat``: the reaction work left out:
   test_a_heavy_block_that_stops_turns_its_kinetic_energy_into_contact_heat (the bar and
-  the light bar rebound: ``r_N = 0``); the off-diagonal facet mass term left out:
-  test_heat_balances_the_dissipated_energy and test_a_rigid_rebound_heats_only_the_contacts;
-  the contact heat put on cell 0: test_a_rigid_rebound_heats_only_the_contacts.
+  the light bar rebound: ``r_N = 0``); the contact term's facet heat put on cell 0:
+  test_a_rigid_rebound_heats_only_the_contacts (the facet heat itself: test_terms).
 - ``post.thermal.temperature``: ``contact_share`` ignored (always 1):
   test_the_contact_share_splits_the_contact_heat, test_heat_balances_the_dissipated_energy;
   ``rho`` left out: test_the_heat_capacity_in_si_units; ``heat_capacity ** 1.0`` as

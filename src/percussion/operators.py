@@ -22,6 +22,8 @@ from .mesh import QuadMesh
 
 __all__ = [
     "GaussRule",
+    "N_STRAIN",
+    "SHEAR_FACTOR",
     "gauss_rule",
     "shape_functions",
     "scalar_mass",
@@ -37,6 +39,12 @@ __all__ = [
     "facet_load",
     "boundary_facets",
 ]
+
+#: the plane-strain strain vector ``[Exx, Eyy, SHEAR_FACTOR·Exy]`` of this element: its
+#: length and the factor on the shear that make ``||E||² = E:E`` its Euclidean norm (the
+#: terms of ``J`` read both from the operators, not from here)
+N_STRAIN = 3
+SHEAR_FACTOR = np.sqrt(2.0)
 
 _REF = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 _G = 1.0 / np.sqrt(3.0)
@@ -127,7 +135,7 @@ def strain_rate_local(rule: GaussRule) -> np.ndarray:
     point ``g`` of cell ``c`` from the cell's dofs :func:`cell_dofs`."""
     gx = rule.grad[..., 0]  # (m, 4 pts, 4 nodes)
     gy = rule.grad[..., 1]
-    s = 1.0 / np.sqrt(2.0)
+    s = 1.0 / SHEAR_FACTOR  # E_xy = (∂x u_y + ∂y u_x)/2, times the shear factor
     zero = np.zeros_like(gx)
     # values[c, g, k, a, comp]
     vals = np.stack(
@@ -147,10 +155,11 @@ def strain_rate(rule: GaussRule) -> sp.csr_matrix:
     m = rule.cells.shape[0]
     vals = strain_rate_local(rule)
     rows = np.broadcast_to(
-        (3 * np.arange(4 * m).reshape(m, 4)[:, :, None, None] + np.arange(3)[None, None, :, None]), vals.shape
+        (N_STRAIN * np.arange(4 * m).reshape(m, 4)[:, :, None, None] + np.arange(N_STRAIN)[None, None, :, None]),
+        vals.shape,
     )
     cols = np.broadcast_to(cell_dofs(rule.cells)[:, None, None, :], vals.shape)
-    B = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(12 * m, 2 * rule.n_nodes))
+    B = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(4 * N_STRAIN * m, 2 * rule.n_nodes))
     B.eliminate_zeros()
     return B
 

@@ -108,7 +108,7 @@ def _contact_heat(result: Result, functional: Functional | None = None) -> tuple
     mesh = p.mesh
     J = Functional.of(p, result.q) if functional is None else functional
     out = J.term("contact").energy(result.U, result.beta).heat["contact"].copy()
-    mean = 0.5 * (result.U + p.U_before).reshape(-1, 2)
+    mean = 0.5 * (result.U + p.U_before).reshape(p.n_nodes, -1)
     touching = np.zeros(mesh.n_cells, dtype=bool)
     touching[p.contact_facet_cells] = True
     facets, owner = boundary_facets(mesh)
