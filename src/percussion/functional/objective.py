@@ -86,6 +86,7 @@ class Functional:
     # ------------------------------------------------------------------ the term list
     @property
     def q(self) -> float:
+        """The Norton–Hoff exponent."""
         return self.term(NortonHoffDissipation.name).q
 
     def at_q(self, q: float) -> "Functional":
@@ -107,9 +108,6 @@ class Functional:
             if t.name == name:
                 return t
         raise KeyError(f"J has no term {name!r}; its terms: {', '.join(t.name for t in self.terms)}")
-
-    def has(self, name: str) -> bool:
-        return any(t.name == name for t in self.terms)
 
     # ------------------------------------------------------------------ values
     def values(self, U: np.ndarray, beta: np.ndarray) -> dict:

@@ -148,8 +148,8 @@ def contact_cells(result: Result) -> np.ndarray:
     return _contact_heat(result)[1]
 
 
-#: the parts of the volume heat, from the terms' heat (``stress_work`` replaced by the work
-#: of the solver's stress) and the damage bound's reaction
+#: the parts of the volume heat: the terms' heat by name (``stress_work`` replaced by the
+#: work of the solver's stress) and the damage bound's reaction; a term's new part adds one
 VOLUME_PARTS = ("stress_work", "damage_viscosity", "damage_drive", "damage_gradient", "damage_bound_reaction")
 #: the stored energies reported: the terms that store free energy
 STORED = {"cohesion": "cohesion", "gradient": "damage_gradient"}
@@ -164,7 +164,7 @@ def heat(result: Result) -> Heat:
     cells = {name: np.zeros(m) for name in VOLUME_PARTS}
     for energy in energies.values():
         for name, per_cell in energy.heat.items():
-            cells[name] = cells[name] + per_cell
+            cells[name] = cells.get(name, 0.0) + per_cell
     per_cell = lambda a: a.reshape(m, -1).sum(axis=1)  # noqa: E731 - Q1-P0: a cell is its Gauss points
     # Σ:e with the solver's stress: at rigid points the multiplier, which no term gives
     cells["stress_work"] = per_cell(stress_work(p, result.U, result.stress))
@@ -175,9 +175,9 @@ def heat(result: Result) -> Heat:
     at_zero = np.flatnonzero((result.beta <= 0.0) & (jump < 0.0))
     if at_zero.size:
         cells["damage_bound_reaction"] = _node_cell_weights(p, at_zero).T @ (-0.5 * g[at_zero] * jump[at_zero])
-    volume = sum(cells[name] for name in VOLUME_PARTS)
+    volume = sum(cells.values())
     contact, touching = _contact_heat(result, J)
-    parts = {name: float(cells[name].sum()) for name in VOLUME_PARTS}
+    parts = {name: float(np.sum(value)) for name, value in cells.items()}
     # [∫Ψ], Ψ = w(1 − β) + (k/2)|grad β|²: the energy the cohesion and the damage gradient store
     stored = {key: float(np.sum(energies[name].stored)) if name in energies else 0.0 for key, name in STORED.items()}
     return Heat(volume=volume, contact=contact, parts=parts, stored=stored, contact_cell=touching)
