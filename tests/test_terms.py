@@ -17,8 +17,39 @@ models against ``J``; the KKT residual's ``total`` against its parts; the energy
 against its parts; the thermal heat against its parts; a start's route counts and
 ``degraded`` against its history records.
 
-Mutations checked (each made in ``src/``, the named tests seen to fail, undone): see the
-report of the change that added this file; each is listed in the test it is caught by.
+Mutations checked (each made in a scratch copy of ``src/``, the named tests seen to fail):
+
+- values (``functional.terms``): Norton–Hoff ``2μ/q`` → ``2.1μ/q``, ``(β- + β)/2`` → ``β``;
+  concave exponent ``r`` → ``r + 0.01``: the derivative, cone-form and step tests of the term.
+- ``U``-derivatives: kinetic force sign, contact force × 2, external force sign, the
+  Norton–Hoff stress exponent ``q − 2`` → ``q − 1``, the concave stress ``λ`` → ``2λ``:
+  test_U_derivative_*, test_heat_plus_stored_* (and the step part for the quadratic terms).
+- ``β``-derivatives: Norton–Hoff ``μ/q`` → ``μ/2q``, viscosity ``2c`` → ``c``, gradient
+  sign, cohesion ``2w`` → ``w``: test_beta_derivative_*, test_the_damage_step_*,
+  test_heat_plus_stored_*; the Hessians (viscosity ``2c`` → ``c``, gradient dropped):
+  test_the_damage_step_*.
+- velocity-step parts: kinetic linear part sign, contact quadratic × 2:
+  test_the_velocity_step_*; cone coefficients: concave slope ``2λ`` → ``λ``, its constant
+  without ``−2λ``, its scale dropped, Norton–Hoff ``scale**q`` → ``scale``, ``2μ/q`` →
+  ``μ/q``: test_the_cone_form_*, test_the_velocity_step_is_J_*; the rigid radius
+  ``q − 1`` → ``q − 2`` and ``inf`` → 0: test_the_subdifferential_*, test_the_kkt_total_*.
+- heat and stored energy: kinetic stored sign, concave heat ``λ`` → ``2λ``, the damage
+  drive ``μ/2q`` → ``μ/q``, the Norton–Hoff stress work without ``b``, viscosity heat × 2,
+  gradient heat ``k/2`` → ``k``, gradient stored dropped, cohesion stored sign, the contact
+  facet heat × 0.5 or with a lumped mass or with ``lambda_n`` for ``lambda_t``, the external
+  supplied sign: test_heat_plus_stored_* (and test_the_heat_is_the_sum_*). (The facet mass
+  lumped in ``operators`` changes the value and the heat alike: test_functional sees it.)
+- ``Functional``: ``convex()`` keeping the concave term, the concave term kept at
+  ``λ = 0``: test_J_is_the_list_*; the rigid-point projection skipped: test_the_stress_*;
+  the power part dropped from ``point_costs``, only the first quadratic part summed:
+  test_the_velocity_step_is_J_*; ``force(smooth_only)`` seeing every term:
+  test_the_kkt_total_*; the damage step without its drive: test_the_damage_step_is_J_*.
+- totals: the KKT ``total`` set to 0, without the damage part, without complementarity,
+  the momentum without the terms' forces: test_the_kkt_total_*; the energy balance's gap
+  without the contact, without ``r_N``'s work: test_the_energy_balance_*; the volume heat
+  without the bound reaction, without the terms' damage drive: test_the_heat_is_the_sum_*;
+  ``degraded`` without the damage limit, without the redo: test_degraded_*; the Clarabel
+  iterations not summed, a step counted twice: test_the_route_counts_*.
 """
 
 import numpy as np
