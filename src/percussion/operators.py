@@ -22,6 +22,8 @@ from .mesh import QuadMesh
 
 __all__ = [
     "GaussRule",
+    "N_STRAIN",
+    "SHEAR_FACTOR",
     "gauss_rule",
     "shape_functions",
     "scalar_mass",
@@ -33,8 +35,16 @@ __all__ = [
     "mean_divergence",
     "mean_divergence_local",
     "facet_mass",
+    "facet_mass_local",
     "facet_load",
+    "boundary_facets",
 ]
+
+#: the plane-strain strain vector ``[Exx, Eyy, SHEAR_FACTOR·Exy]`` of this element: its
+#: length and the factor on the shear that make ``||E||² = E:E`` its Euclidean norm (the
+#: terms of ``J`` read both from the operators, not from here)
+N_STRAIN = 3
+SHEAR_FACTOR = np.sqrt(2.0)
 
 _REF = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 _G = 1.0 / np.sqrt(3.0)
@@ -125,7 +135,7 @@ def strain_rate_local(rule: GaussRule) -> np.ndarray:
     point ``g`` of cell ``c`` from the cell's dofs :func:`cell_dofs`."""
     gx = rule.grad[..., 0]  # (m, 4 pts, 4 nodes)
     gy = rule.grad[..., 1]
-    s = 1.0 / np.sqrt(2.0)
+    s = 1.0 / SHEAR_FACTOR  # E_xy = (∂x u_y + ∂y u_x)/2, times the shear factor
     zero = np.zeros_like(gx)
     # values[c, g, k, a, comp]
     vals = np.stack(
@@ -145,10 +155,11 @@ def strain_rate(rule: GaussRule) -> sp.csr_matrix:
     m = rule.cells.shape[0]
     vals = strain_rate_local(rule)
     rows = np.broadcast_to(
-        (3 * np.arange(4 * m).reshape(m, 4)[:, :, None, None] + np.arange(3)[None, None, :, None]), vals.shape
+        (N_STRAIN * np.arange(4 * m).reshape(m, 4)[:, :, None, None] + np.arange(N_STRAIN)[None, None, :, None]),
+        vals.shape,
     )
     cols = np.broadcast_to(cell_dofs(rule.cells)[:, None, None, :], vals.shape)
-    B = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(12 * m, 2 * rule.n_nodes))
+    B = sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(4 * N_STRAIN * m, 2 * rule.n_nodes))
     B.eliminate_zeros()
     return B
 
@@ -169,13 +180,27 @@ def mean_divergence(rule: GaussRule) -> sp.csr_matrix:
     return sp.csr_matrix((mean_divergence_local(rule).ravel(), (rows, cols)), shape=(m, 2 * rule.n_nodes))
 
 
+def facet_mass_local(nodes: np.ndarray, facets: np.ndarray) -> np.ndarray:
+    """``(f, 2, 2)``: ``∫_f N_a N_b`` on each 2-node facet, ``ℓ/6 [[2,1],[1,2]]``."""
+    length = np.linalg.norm(nodes[facets[:, 1]] - nodes[facets[:, 0]], axis=1)
+    return length[:, None, None] / 6.0 * np.array([[2.0, 1.0], [1.0, 2.0]])[None]
+
+
 def facet_mass(nodes: np.ndarray, facets: np.ndarray, n_nodes: int) -> sp.csr_matrix:
-    """Scalar boundary mass ``∫_Γ N_a N_b`` on the given 2-node facets: ``ℓ/6 [[2,1],[1,2]]``."""
+    """Scalar boundary mass ``∫_Γ N_a N_b`` on the given 2-node facets (:func:`facet_mass_local`)."""
     if len(facets) == 0:
         return sp.csr_matrix((n_nodes, n_nodes))
-    length = np.linalg.norm(nodes[facets[:, 1]] - nodes[facets[:, 0]], axis=1)
-    ke = length[:, None, None] / 6.0 * np.array([[2.0, 1.0], [1.0, 2.0]])[None]
-    return _assemble(facets, ke, n_nodes)
+    return _assemble(facets, facet_mass_local(nodes, facets), n_nodes)
+
+
+def boundary_facets(mesh: QuadMesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(facets (f, 2), cell (f,))``: each boundary edge (as ``mesh.boundary_facets``,
+    the body on its left) and the cell it belongs to."""
+    e = mesh.edges.reshape(-1, 2)
+    key = np.sort(e, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    on = np.flatnonzero(counts[inverse.ravel()] == 1)
+    return e[on], on // mesh.edges.shape[1]
 
 
 def facet_load(nodes: np.ndarray, facets: np.ndarray, traction, n_nodes: int) -> np.ndarray:

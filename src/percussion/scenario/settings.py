@@ -32,7 +32,7 @@ __all__ = [
 
 #: The starting paths of the solver: ``continuation`` along ``q_path`` (the paper's
 #: path); ``direct`` straight at the final ``q`` from ``U = U-``, ``β = β-``; ``convex``
-#: the convex problem first (``q = 1``, ``λ = 0``: no concave term), then the full
+#: the convex problem first (``J`` without its concave term, at ``q = 1``), then the full
 #: problem at the final ``q`` from its solution, the tangent floor starting again at
 #: ``floor_start``; ``homotopy`` straight at the final ``q`` with the floor held at each
 #: level until ``J`` settles (graduated non-convexity: the floor smooths the concave term);

@@ -36,7 +36,7 @@ class SolverState:
     the outer iterations done in that stage; ``floor`` is the current tangent floor.
 
     How the start runs: the first ``convex_stages`` stages solve the convex problem
-    (``λ = 0``: no concave term), and the floor is reset to ``floor_start`` when the first
+    (``J`` without its concave term, :meth:`Functional.convex`), and the floor is reset to ``floor_start`` when the first
     full stage begins; with ``hold_floor`` the floor is lowered only once ``J`` has settled
     at the present one (``floor_iterations`` counts the iterations made there); with
     ``from_coarse`` the run begins by solving the coarser problem and prolonging its

@@ -36,6 +36,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..discrete import DiscreteProblem
+from ..functional import Functional
 from ..scenario.settings import STARTS, SolverSettings
 from ..transfer import interpolate
 from .checkpoint import SolverState
@@ -134,9 +135,9 @@ class Homotopy(Start):
 
     def same_as_direct(self, problem: DiscreteProblem) -> bool:
         """Whether on ``problem`` the held floor changes nothing, so that this start is
-        ``"direct"`` again: without the concave term (``λ = 0``) the floor, which smooths
-        that term, has nothing to hold."""
-        return problem.material.lam == 0
+        ``"direct"`` again: when ``J`` has no concave term the floor, which smooths that
+        term, has nothing to hold."""
+        return not Functional.of(problem).has_concave
 
     def runs_as(self, problem, others, q_path, coarse):
         return None if self.same_as_direct(problem) and {"direct", "continuation"} & others else self.name
