@@ -21,7 +21,7 @@ __all__ = ["DiscreteProblem", "discretize"]
 
 @dataclass(frozen=True, eq=False)
 class DiscreteProblem:
-    """Operators of SPEC §2. Velocities are interleaved nodal vectors of length ``2n``."""
+    """Operators of the Q1–P0 discretization (paper section 4). Velocities are interleaved nodal vectors of length ``2n``."""
 
     mesh: QuadMesh
     material: Material

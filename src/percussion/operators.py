@@ -1,4 +1,4 @@
-"""Discrete operators of the Q1–P0 discretization (paper section 4, SPEC §2).
+"""Discrete operators of the Q1–P0 discretization (paper section 4).
 
 The Q1 element is defined here once: its shape functions :func:`shape_functions` and
 the 2×2 Gauss rule :func:`gauss_rule` (``post/`` uses them too). Everything is assembled once, vectorized over cells and Gauss points:

@@ -1,4 +1,4 @@
-"""The functional ``J(U, β)`` of SPEC §1 (paper eq. 14–16 multiplied out), term by term.
+"""The functional ``J(U, β)`` of the paper (eq. 14–16 multiplied out), term by term.
 
 ``J = ∫Ω ρ/2 |U − U-|² + (2λ/r)||e||^r + (2μ/q)((β- + β)/2)||e||^q
         + c (β − β-)² + k |grad β|² + 2w (1 − β) dΩ

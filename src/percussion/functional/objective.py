@@ -63,7 +63,7 @@ def _sum(parts):
 
 @dataclass(frozen=True, eq=False, repr=False)
 class Functional:
-    """``J = Σ_t J_t`` on ``problem``: ``terms`` in the order of SPEC §1."""
+    """``J = Σ_t J_t`` on ``problem``: ``terms`` in the order of the paper's eq. 14–16."""
 
     problem: DiscreteProblem
     terms: tuple[Term, ...]
@@ -111,7 +111,7 @@ class Functional:
 
     # ------------------------------------------------------------------ values
     def values(self, U: np.ndarray, beta: np.ndarray) -> dict:
-        """Each term's value at ``(U, β)``, by name; every term of SPEC §1 is named, 0.0
+        """Each term's value at ``(U, β)``, by name; every term of eq. 14–16 is named, 0.0
         for a term ``J`` does not have."""
         have = {t.name: t.value(U, beta) for t in self.terms}
         return {name: have.get(name, 0.0) for name in TERM_NAMES}

@@ -1,4 +1,4 @@
-"""The terms of ``J`` (SPEC §1, paper eq. 14–16 multiplied out), each written once.
+"""The terms of ``J`` (paper eq. 14–16 multiplied out), each written once.
 
 ``J(U, β) = ∫Ω ρ/2 |U − U-|² + (2λ/r)||e||^r + (2μ/q)((β- + β)/2)||e||^q
             + c (β − β-)² + k |grad β|² + 2w (1 − β) dΩ
@@ -444,7 +444,7 @@ class ExternalWork(Term):
         return Energy(work=-supplied, supplied=supplied)
 
 
-#: every term of J, in the order of SPEC §1 (the order of ``objective_terms``)
+#: every term of J, in the order of the paper's eq. 14–16 (the order of ``objective_terms``)
 TERMS: tuple[type[Term], ...] = (
     Kinetic,
     ConcaveDissipation,

@@ -1,4 +1,4 @@
-"""Energy balance of the collision (SPEC §1, second law).
+"""Energy balance of the collision (the second law, docs/thermal.md).
 
 Dotting the discrete momentum balance with ``(U+ + U-)/2`` gives, exactly,
 

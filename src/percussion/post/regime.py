@@ -1,6 +1,6 @@
 """Regime of a collision (not fractured / fractured / fragmented) and what each piece does.
 
-**Regime** (paper section 4: "not fractured, fractured and fragmented"; SPEC §6). A cell
+**Regime** (paper section 4: "not fractured, fractured and fragmented"; docs/outputs.md). A cell
 is *damaged* when the mean of β+ over its four nodes is at most ``threshold`` (0.5, the
 complement of :func:`~percussion.pieces.find_fragments`' sound cells). The
 damaged cells are grouped into *zones*: connected components through shared edges. For

@@ -1,5 +1,5 @@
 """Temperature after the collision from the dissipated work (paper §2.2, last paragraph;
-SPEC §1; the derivation is ``docs/thermal.md``).
+the paper's eq. 14–16; the derivation is ``docs/thermal.md``).
 
 The temperature does not enter the mechanics (paper §2.2); following Frémond, the heat
 released by the collision is its **dissipated work**, the work of the interior and

@@ -1,4 +1,4 @@
-"""Alternate minimization with continuation in ``q`` (paper section 4, SPEC §3).
+"""Alternate minimization with continuation in ``q`` (paper section 4, docs/solver.md).
 
 For each ``q`` of the path (default 2 → 1.01), starting from the previous stage's
 solution, repeat

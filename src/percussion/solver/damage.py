@@ -1,6 +1,6 @@
 """The damage step: ``β+`` for a fixed velocity, solved exactly.
 
-With ``U`` fixed, ``J`` is a convex quadratic in ``β`` — in SPEC §1's terms
+With ``U`` fixed, ``J`` is a convex quadratic in ``β`` — in the terms of eq. 14–16
 
 ``Jβ(β) = ∫ (μ/q) β ||e||^q + c (β − β-)² + k |grad β|² − 2w β`` (+ constants)
 

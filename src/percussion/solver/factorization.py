@@ -2,7 +2,7 @@
 
 Every interior-point iteration (:mod:`.interior_point`) factors the reduced matrix
 
-``K = P + Σ_c K_c + Σ_j K_j`` (SPD in exact arithmetic; SPEC §3's velocity pattern),
+``K = P + Σ_c K_c + Σ_j K_j`` (SPD in exact arithmetic; the velocity unknowns' pattern),
 
 whose sparsity pattern is fixed for a velocity step: the ordering and the symbolic
 analysis are done once, each iteration refactors numerically and back-substitutes twice
