@@ -19,7 +19,7 @@ from percussion.discrete import discretize
 from percussion.mesh import annulus, build_mesh, coarser, from_arrays, rectangle
 from percussion.output.report import summary
 from percussion.solver import solve_problem, start_state
-from percussion.solver import _from_coarse
+from percussion.solver.starts import Coarse
 from percussion.solver.continuation import initial_state, run_continuation
 from percussion.transfer import interpolate, locate
 
@@ -118,7 +118,7 @@ def test_the_coarse_start_keeps_the_clamps_and_the_damage_bound_and_needs_a_coar
     cproblem, _ = _coarse_problem(sc, problem)
     state = start_state("coarse", initial_state(problem, sc.solver), sc.solver.q_path)
     assert state.from_coarse
-    ready = _from_coarse(problem, sc.solver, state, cproblem)
+    ready = Coarse.prepare(problem, sc.solver, state, cproblem)
     assert not ready.from_coarse and ready.elapsed_s > 0
     assert np.all(ready.beta <= problem.beta_before) and np.all(ready.beta >= 0.0)
     assert problem.clamped_dofs.size and np.all(ready.U[problem.clamped_dofs] == 0.0)

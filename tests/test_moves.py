@@ -176,7 +176,7 @@ def test_local_solves_run_in_parallel_batches_make_the_moves_of_one_at_a_time():
     """The polish runs the local solves of a round in batches (worker processes, one per
     core); the first of a batch that lowers J is accepted and the rest are dropped, so the
     moves made, their records and the end are those of one local solve at a time."""
-    from percussion.solver import _local_solves_in_processes
+    from percussion.solver.pool import local_solves_in_processes
     from percussion.solver.continuation import initial_state, run_continuation
     from percussion.solver.moves import polish
 
@@ -184,7 +184,7 @@ def test_local_solves_run_in_parallel_batches_make_the_moves_of_one_at_a_time():
     p = discretize(sc, mesh=build_mesh(sc))
     start = run_continuation(p, sc.solver, replace_q(initial_state(p, sc.solver), sc.solver), name="direct")
     one, rec_one = polish(p, sc.solver, start)
-    two, rec_two = polish(p, sc.solver, start, local_solves=_local_solves_in_processes(p, sc.solver, None), batch=2)
+    two, rec_two = polish(p, sc.solver, start, local_solves=local_solves_in_processes(p, sc.solver, None), batch=2)
 
     def made(records):
         return [{k: v for k, v in r.to_dict().items() if k != "wall_time_s"} for r in records]

@@ -13,10 +13,10 @@ Mutations checked (each made in the code, the test seen failing, the code restor
 ``CLARABEL_FALLBACK``) → ``test_a_run_that_fell_back_says_so``; the CLI not printing the
 degraded warning → same test; ``VelocityStep.solve`` dropping ``sol.ip_iterations =
 exc.iterations`` → same test; ``ConeQPSolver.solve`` returning the best iterate's index on
-a stall → ``test_a_stalled_interior_point_counts_every_factorization``; ``_continue_from``
+a stall → ``test_a_stalled_interior_point_counts_every_factorization``; ``restart.continue_from``
 choosing by the saved ``objective_previous`` (the old code) →
 ``test_restart_with_changed_parameters_takes_the_lowest_state_of_the_new_problem``;
-``_continue_from`` using ``SolverSettings.floor_min`` instead of the run's → same test;
+``restart.continue_from`` using ``SolverSettings.floor_min`` instead of the run's → same test;
 ``minima`` not merging equal points, or its gap measured from the worst point →
 ``test_the_distinct_minima_are_listed...``; ``ambiguity`` comparing ``>=`` the gap →
 same test; the floor not reset after the convex stage, or held in every start →
@@ -36,7 +36,8 @@ from percussion.cli import main
 from percussion.discrete import discretize
 from percussion.functional import objective
 from percussion.scenario import SolverSettings
-from percussion.solver import Checkpoint, _continue_from
+from percussion.solver import Checkpoint
+from percussion.solver.restart import continue_from
 from percussion.solver import velocity as velocity_module
 from percussion.solver.checkpoint import SolverState
 from percussion.solver.interior_point import ConeQPSolver, IPMFailure, IPMStatus
@@ -161,13 +162,13 @@ def test_restart_with_changed_parameters_takes_the_lowest_state_of_the_new_probl
     running = SolverState(U=U_of[high], beta=beta, q_path=(2.0, 1.2, 1.01), stage=0, floor=1e-4,
                           objective_previous=-1e30)
     finished = {"U": U_of[low], "beta": beta, "q": 1.01, "objective": 1e30}
-    state = _continue_from(Checkpoint({"continuation": running}, {"direct": finished}), problem, settings)
+    state = continue_from(Checkpoint({"continuation": running}, {"direct": finished}), problem, settings)
     np.testing.assert_array_equal(state.U, U_of[low])
     assert state.q_path == (1.01,) and state.floor == 1e-8  # the run's floor_min
     # the other way round, the running state is taken, with its q and floor
     running = SolverState(U=U_of[low], beta=beta, q_path=(2.0, 1.2, 1.01), stage=1, floor=1e-4, objective_previous=1e30)
     finished = {"U": U_of[high], "beta": beta, "q": 1.01, "objective": -1e30}
-    state = _continue_from(Checkpoint({"continuation": running}, {"direct": finished}), problem, settings)
+    state = continue_from(Checkpoint({"continuation": running}, {"direct": finished}), problem, settings)
     np.testing.assert_array_equal(state.U, U_of[low])
     assert state.q_path == (1.01,) and state.floor == 1e-4
     assert abs(J["rebound"] - J["stopped"]) > 1e-3 * V  # the two states are far apart

@@ -31,8 +31,8 @@ from .factorization import FactorizationUnavailable, check_factorization
 from .moves import MoveKind, MoveRecord, polish
 from .pool import local_solves_in_processes, run_starts
 from .report import StartReport, describe_degraded
-from .restart import continue_from, resume
-from .starts import Coarse, start_state, starts_to_run
+from .restart import resume
+from .starts import start_state, starts_to_run
 
 __all__ = [
     "Checkpoint",
@@ -49,10 +49,6 @@ __all__ = [
     "start_state",
 ]
 
-# private names the tests import from here (test_solver_report, test_coarse_start, test_moves)
-_continue_from = continue_from
-_from_coarse = Coarse.prepare
-_local_solves_in_processes = local_solves_in_processes
 
 
 def solve_problem(
