@@ -78,10 +78,16 @@ class Functional:
         q = problem.material.q if q is None else float(q)
         terms = []
         for kind in TERMS:
-            if kind is ConcaveDissipation and not problem.material.lam > 0:
+            if kind is ConcaveDissipation and not cls.has_concave_term(problem.material):
                 continue
             terms.append(NortonHoffDissipation(problem, q) if kind is NortonHoffDissipation else kind(problem))
         return cls(problem, tuple(terms))
+
+    @staticmethod
+    def has_concave_term(material) -> bool:
+        """Whether ``J`` of a body of ``material`` has the concave term ``(2λ/r)||e||^r``:
+        where ``λ > 0`` (the one place that decides it; :meth:`of` builds the terms by it)."""
+        return material.lam > 0
 
     # ------------------------------------------------------------------ the term list
     @property

@@ -137,7 +137,7 @@ class Homotopy(Start):
         """Whether on ``problem`` the held floor changes nothing, so that this start is
         ``"direct"`` again: when ``J`` has no concave term the floor, which smooths that
         term, has nothing to hold."""
-        return not Functional.of(problem).has_concave
+        return not Functional.has_concave_term(problem.material)
 
     def runs_as(self, problem, others, q_path, coarse):
         return None if self.same_as_direct(problem) and {"direct", "continuation"} & others else self.name
