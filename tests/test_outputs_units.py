@@ -15,7 +15,7 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_result_vtu_has_beta_before_and_field_data; ``output.vtu._field_data_xml``: the
   NaN check off, the ``=`` check off: test_field_data_refusals; ``quoteattr`` replaced by
   plain ``"..."`` quoting: test_field_data_refusals (the file no longer parses).
-- ``cli._run``: ``check_output_folder`` not called: test_another_scenarios_results_are_not_replaced;
+- ``api._run`` (``percussion run``): ``check_output_folder`` not called: test_another_scenarios_results_are_not_replaced;
   the own-restart exemption off: test_restart_from_the_folders_own_checkpoint_may_change_parameters;
   any ``--restart`` exempt: the same test (another folder's checkpoint); ``--force``
   ignored: test_another_scenarios_results_are_not_replaced.
@@ -23,7 +23,7 @@ Mutations checked (each made in ``src/``, seen to make the named tests fail, und
   test_another_name_and_an_interrupted_run_are_named; a JSON error not caught:
   test_an_unreadable_summary_is_not_replaced; ``_flatten`` not descending into lists of
   tables, ``differing_keys`` ignoring keys on one side only: test_differing_keys.
-- ``cli._run``: the ``->`` line back on stdout, ``progress.Progress`` log lines on stdout,
+- ``api._run`` (``percussion run``): the ``->`` line back on stdout, ``progress.Progress`` log lines on stdout,
   the live line without the ``isatty`` test: test_stdout_is_the_result_line_and_progress_goes_to_stderr;
   ``sys.stdout.isatty`` for ``sys.stderr.isatty``: test_on_a_terminal_one_line_is_redrawn_on_stderr;
   ``progress.close`` not called: the same test (cursor and line left).

@@ -38,7 +38,7 @@ from .. import operators as op
 from ..discrete import DiscreteProblem
 from ..functional import Functional, as_functional
 from .interior_point import ConeQP, ConeQPSolver, IPMFailure, IPMStatus
-from ..scenario.settings import VELOCITY_SOLVERS, ClarabelSettings, SolverSettings
+from ..scenario.settings import ClarabelSettings, SolverSettings
 
 __all__ = ["VelocityStep", "VelocitySolution", "VelocityRoute", "SolverFailure"]
 
@@ -96,11 +96,7 @@ class VelocityStep:
     solvers' tolerances and limits come from ``settings`` (:class:`SolverSettings`)."""
 
     def __init__(self, functional: Functional | DiscreteProblem, q: float, settings: SolverSettings | None = None) -> None:
-        settings = settings or SolverSettings()
-        if settings.velocity_solver not in VELOCITY_SOLVERS:
-            raise ValueError(
-                f"unknown velocity solver {settings.velocity_solver!r}; known: {', '.join(VELOCITY_SOLVERS)}"
-            )
+        settings = settings or SolverSettings()  # its velocity_solver checked where it was built
         self.functional = as_functional(functional, float(q))
         self.problem = problem = self.functional.problem
         self.q = float(q)
