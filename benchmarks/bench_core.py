@@ -4,7 +4,7 @@
 
 For each mesh size h̄ it prints: elements, unknowns, Gauss points, wall time and outer
 iterations of the solve, conic (interior-point) iterations, the time of one
-factorization and one back-substitution of the SPD velocity matrix of SPEC §3
+factorization and one back-substitution of the SPD velocity matrix of the augmented Lagrangian (docs/solver.md)
 (``ρM + λsMΓ + r_a BᵀWB + r_b DᵀD + r_c CᵀC``, with qdldl, the LDLᵀ the solver uses),
 and the solve time as a multiple of (factorization + back-substitution).
 """
@@ -23,7 +23,7 @@ from percussion.discrete import discretize
 
 
 def velocity_matrix(problem) -> sp.csc_matrix:
-    """The fixed-penalty matrix of the augmented-Lagrangian velocity step (SPEC §3)."""
+    """The fixed-penalty matrix of the augmented-Lagrangian velocity step (docs/solver.md#against-independent-solvers)."""
     mat, h = problem.material, problem.mesh.h
     V = problem.velocity_scale()
     r_a = 100.0 * 2.0 * mat.mu * h / V

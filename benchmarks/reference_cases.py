@@ -1,9 +1,9 @@
-"""The falling-bar cases of SPEC §5, with the printed parameters: behaviour and J.
+"""The falling-bar cases of docs/paper-claims.md, with the printed parameters: behaviour and J.
 
     python benchmarks/reference_cases.py [--set KEY=VALUE ...] [--json FILE]
 
 For each case: pieces, the vertical velocity of the pieces, the lowest J found by this
-solver and the lowest J reached by the independent solvers of SPEC §5 (where listed).
+solver and the lowest J reached by the independent solvers of docs/solver.md#against-independent-solvers (where listed).
 Prints a table; writes the table as JSON. Takes a few minutes on 2 cores. ``--set``
 applies scenario overrides to every case (e.g. another factorization:
 ``--set 'solver.interior_point.factorization="pardiso"'``).
@@ -20,7 +20,7 @@ from pathlib import Path
 import percussion
 from percussion.output.report import summary
 
-# (bar, U- in m/s, rho, J of SPEC §5 or None, behaviour in SPEC §5)
+# (bar, U- in m/s, rho, J of the independent solvers or None, behaviour they found)
 CASES = [
     ("heavy", 1.0, 3e-5, None, "one piece, rigid rebound"),
     ("heavy", 1.5625, 3e-5, 1.17133e8, "one piece, rigid rebound"),
@@ -40,7 +40,7 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}")
-    header = f"{'bar':6s} {'U- m/s':>7s} {'pieces':>6s} {'piece vy / V':>28s} {'J':>13s} {'J SPEC':>12s} {'J/J_SPEC':>9s} {'KKT':>8s} {'conv':>5s} {'time s':>7s}"
+    header = f"{'bar':6s} {'U- m/s':>7s} {'pieces':>6s} {'piece vy / V':>28s} {'J':>13s} {'J indep.':>12s} {'J/J_ind':>9s} {'KKT':>8s} {'conv':>5s} {'time s':>7s}"
     print(header)
     for bar, v, rho, j_spec, expected in CASES:
         label = f"{bar} {v:g}"

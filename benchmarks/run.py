@@ -8,7 +8,7 @@ Prints, and writes as JSON:
 1. the heavy falling bar at 12.5 m/s (fractures) and 1.5625 m/s (rigid rebound) on each
    mesh size: elements, unknowns, Gauss points, wall time and peak memory of the whole
    solve (each case in a fresh process), outer iterations per continuation stage, the time
-   of one factorization and one back-substitution of the SPD velocity matrix of SPEC §3
+   of one factorization and one back-substitution of the SPD velocity matrix of the augmented Lagrangian (docs/solver.md)
    measured in the same process, the solve time as a multiple of their sum, and the
    growth exponent of the time between mesh sizes;
 2. the discrete convex sub-problem (q = 1, λ = 0, β fixed at 1; same mesh, constraints and
@@ -23,7 +23,7 @@ Prints, and writes as JSON:
    the difference of ``J``;
 
 3. the full problem at 12.5 m/s on the first two mesh sizes with the
-   convex–concave procedure of SPEC §3 done by Clarabel (``solver.velocity_solver =
+   convex–concave procedure (docs/solver.md) done by Clarabel (``solver.velocity_solver =
    "clarabel"``, same starts and outer iterations): time and ``J`` against ours.
 
 ``--set`` changes the path measured (every case but the previous path's), e.g. the
@@ -250,7 +250,7 @@ def main() -> None:
                       f"the previous J {old_row['J_relative_to_ours']:+.2e} relative to ours")
                 out["previous"]["rows"].append(old_row)
         if not args.skip_peer:
-            print("\nthe convex-concave procedure with Clarabel (SPEC §3: every velocity step one Clarabel solve):")
+            print("\nthe convex-concave procedure with Clarabel (every velocity step one Clarabel solve):")
             for h in sizes[:2]:
                 peer = _run(ctx, h, BAR_12_5, (*args.set, 'solver.velocity_solver="clarabel"'))
                 ours = next(r for r in out["full"] if r["h"] == h and r["velocity"] == 12500.0)
