@@ -118,7 +118,27 @@ def test_wide_pictures_scroll_at_a_phones_width(tmp_path):
     assert png_width(tmp_path / "not.png") == 0
 
 
-def test_links_to_the_docs_are_links_that_resolve(tmp_path):
+@pytest.fixture
+def docs_of_this_checkout(monkeypatch):
+    """The report's links point at this checkout's docs/, as from an editable install (a
+    package installed with ``pip install .`` has no docs/ beside it: see the next test)."""
+    import percussion.studies.reproduction.report as report
+
+    monkeypatch.setattr(report, "DOCS", ROOT / "docs")
+
+
+def test_without_docs_beside_the_package_the_links_assume_docs_reproduction(tmp_path, monkeypatch):
+    import percussion.studies.reproduction.report as report
+
+    monkeypatch.setattr(report, "DOCS", tmp_path / "no-docs")
+    assert docs_link(tmp_path / "somewhere", "calibration.md") == "../calibration.md"
+    monkeypatch.setattr(report, "DOCS", ROOT / "docs")
+    here = tmp_path / "a" / "b"
+    here.mkdir(parents=True)
+    assert (here / docs_link(here, "calibration.md")).resolve() == ROOT / "docs" / "calibration.md"
+
+
+def test_links_to_the_docs_are_links_that_resolve(tmp_path, docs_of_this_checkout):
     out = tmp_path / "somewhere" / "report"
     out.mkdir(parents=True)
     doc, _ = build(_results(), out)

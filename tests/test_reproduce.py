@@ -29,6 +29,7 @@ import copy
 import json
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -371,7 +372,10 @@ TINY = Plan("tiny", bar_size=100.0, heavy_velocities=(1.5625, 12.5), light_veloc
 
 
 @pytest.mark.slow
-def test_small_reproduction_end_to_end_and_again(tmp_path):
+def test_small_reproduction_end_to_end_and_again(tmp_path, monkeypatch):
+    import percussion.studies.reproduction.report as report
+
+    monkeypatch.setattr(report, "DOCS", Path(__file__).resolve().parents[1] / "docs")  # as from a checkout
     out = tmp_path / "rep"
     r = reproduce(out=out, workers=1, plan=TINY)
     assert r.exit_code in (0, 3)

@@ -102,13 +102,18 @@ def _copy(results: Results, case, name: str, folder: Path, target: str) -> Path 
     return small_copy(Path(case.folder) / name, folder / "img" / target)
 
 
+#: ``docs/`` of the repository this package runs from (a source checkout or an editable
+#: install); an installed package has none beside it, and the links then assume the report
+#: is in ``docs/reproduction/``
+DOCS = Path(__file__).resolve().parents[4] / "docs"
+
+
 def docs_link(folder: Path, name: str) -> str:
-    """The path from the report's ``folder`` to ``docs/<name>`` of the repository this
-    package runs from (a source checkout or an editable install), relative, with ``/``;
-    ``../<name>`` (the report in ``docs/reproduction/``) where no such folder is found."""
-    docs = Path(__file__).resolve().parents[4] / "docs"
-    if (docs / name).is_file():
-        return Path(os.path.relpath(docs / name, Path(folder).resolve())).as_posix()
+    """The path from the report's ``folder`` to ``docs/<name>`` (:data:`DOCS`), relative,
+    with ``/``; ``../<name>`` (the report in ``docs/reproduction/``) where :data:`DOCS` has
+    no such page."""
+    if (DOCS / name).is_file():
+        return Path(os.path.relpath(DOCS / name, Path(folder).resolve())).as_posix()
     return f"../{name}"
 
 
