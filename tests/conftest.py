@@ -67,6 +67,24 @@ lambda_s = 100.0
 """
 
 
+# a 20 x 2 bar on the three supports at 1.5625 m/s (it rebounds whole), as a TOML file, for
+# the tests that run the command line on a scenario file
+TINY_BAR_TOML = f"""
+name = "tiny-bar"
+[geometry]
+kind = "rectangle"
+length = 4000.0
+height = 200.0
+[mesh]
+nx = 20
+ny = 2
+{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}[before]
+velocity = [0.0, -1562.5]
+[solver]
+q_path = [2.0, 1.01]
+"""
+
+
 def make(base: dict, **changes):
     """A scenario from ``base`` with ``section={key: value}`` changes."""
     data = copy.deepcopy(base)

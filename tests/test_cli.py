@@ -13,25 +13,12 @@ import numpy as np
 import pytest
 
 import by_hand
-from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
+from conftest import TINY_BAR_TOML
 
 from percussion.cli import main
 from percussion.scenario import load, to_dict
 
-TINY = f"""
-name = "tiny-bar"
-[geometry]
-kind = "rectangle"
-length = 4000.0
-height = 200.0
-[mesh]
-nx = 20
-ny = 2
-{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}[before]
-velocity = [0.0, -1562.5]
-[solver]
-q_path = [2.0, 1.01]
-"""
+TINY = TINY_BAR_TOML
 
 SUMMARY_KEYS = {
     "scenario", "mesh", "parameters", "kinetic_energy_before", "kinetic_energy_after", "objective",

@@ -24,7 +24,7 @@ import math
 
 import pytest
 
-from conftest import BAR_MATERIAL_TOML, BAR_OBSTACLES_TOML
+from conftest import TINY_BAR_TOML
 
 from percussion.cli import main
 from percussion.plausibility import damage_length_warning, damage_lengths
@@ -82,20 +82,7 @@ def test_no_gradient_term_is_warned():
     assert damage_length_warning(material(k=0.0, w=0.0, c=0.0), 20.0) is None  # no damage at all
 
 
-TINY = f"""
-name = "tiny-bar"
-[geometry]
-kind = "rectangle"
-length = 4000.0
-height = 200.0
-[mesh]
-nx = 20
-ny = 2
-{BAR_MATERIAL_TOML}{BAR_OBSTACLES_TOML}[before]
-velocity = [0.0, -1562.5]
-[solver]
-q_path = [2.0, 1.01]
-"""
+TINY = TINY_BAR_TOML
 
 
 @pytest.mark.parametrize("k, warned", [(0.1, True), pytest.param(4.5e7, False, marks=pytest.mark.slow)])

@@ -157,7 +157,7 @@ def polish(
     :func:`serial_local_solves`, with ``progress``); the first of a batch that lowers
     ``J`` is accepted and the later ones are dropped unrecorded, so the moves made, their
     records and the result are those of the one-at-a-time polish whatever ``batch`` is."""
-    if settings.moves <= 0 or not Functional.of(problem).has_concave:  # without a concave term nothing sticks
+    if settings.moves <= 0 or not Functional.has_concave_term(problem.material):  # without a concave term nothing sticks
         return None, []
     t0 = time.perf_counter()
     q = start.q
