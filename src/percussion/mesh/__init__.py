@@ -11,11 +11,14 @@ percussions touch, and the check that they touch the body at all).
 from .boundary import contact_nodes, nodes_on_segment, validate_against_mesh
 from .build import build_mesh, coarser, velocity_before
 from .gmsh import annulus, annulus_divisions
+from .hex import HexMesh, box
 from .quad import MeshError, QuadMesh, from_arrays, read, rectangle
 
 __all__ = [
     "MeshError",
     "QuadMesh",
+    "HexMesh",
+    "box",
     "rectangle",
     "from_arrays",
     "read",

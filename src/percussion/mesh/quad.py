@@ -52,6 +52,8 @@ class QuadMesh:
     cells: np.ndarray
     notes: tuple[str, ...] = ()
 
+    dim = 2
+
     def __post_init__(self) -> None:
         nodes = np.ascontiguousarray(self.nodes, dtype=float)
         cells = np.ascontiguousarray(self.cells, dtype=np.int64)
@@ -73,6 +75,11 @@ class QuadMesh:
         x = self.nodes[self.cells, 0]
         y = self.nodes[self.cells, 1]
         return 0.5 * np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+
+    @property
+    def cell_measures(self) -> np.ndarray:
+        """The cells' areas (the measure a dimension-generic caller reads)."""
+        return self.cell_areas
 
     @cached_property
     def cell_centroids(self) -> np.ndarray:
@@ -119,26 +126,7 @@ class QuadMesh:
         """Connected pieces, through shared edges, of the cells where ``selected (m,)`` is
         true: ``(label (m,), n)`` with ``label`` −1 outside the selection and the pieces
         numbered ``0..n−1`` by decreasing area (ties: smallest cell index first)."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        cells = np.flatnonzero(selected)
-        label = np.full(self.n_cells, -1, dtype=np.int64)
-        if cells.size == 0:
-            return label, 0
-        local = np.full(self.n_cells, -1, dtype=np.int64)
-        local[cells] = np.arange(cells.size)
-        a, b = local[self.cell_neighbours[:, 0]], local[self.cell_neighbours[:, 1]]
-        keep = (a >= 0) & (b >= 0)
-        graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(cells.size, cells.size))
-        n, piece = connected_components(graph, directed=False)
-        area = np.bincount(piece, self.cell_areas[cells], minlength=n)
-        first = np.full(n, self.n_cells, dtype=np.int64)
-        np.minimum.at(first, piece, cells)
-        rank = np.empty(n, dtype=np.int64)
-        rank[np.lexsort((first, -area))] = np.arange(n)
-        label[cells] = rank[piece]
-        return label, int(n)
+        return _components(self.n_cells, self.cell_neighbours, self.cell_areas, selected)
 
     @cached_property
     def cell_pieces(self) -> np.ndarray:
@@ -159,6 +147,37 @@ class QuadMesh:
     @property
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
         return self.nodes.min(axis=0), self.nodes.max(axis=0)
+
+    @property
+    def diameter(self) -> float:
+        """Length of the bounding box's diagonal."""
+        lo, hi = self.bounding_box
+        return float(np.linalg.norm(hi - lo))
+
+
+def _components(n_cells: int, neighbours: np.ndarray, measures: np.ndarray, selected: np.ndarray) -> tuple[np.ndarray, int]:
+    """Connected pieces of the selected cells through the ``neighbours`` pairs, numbered by
+    decreasing measure (area or volume; ties: smallest cell index first)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    cells = np.flatnonzero(selected)
+    label = np.full(n_cells, -1, dtype=np.int64)
+    if cells.size == 0:
+        return label, 0
+    local = np.full(n_cells, -1, dtype=np.int64)
+    local[cells] = np.arange(cells.size)
+    a, b = local[neighbours[:, 0]], local[neighbours[:, 1]]
+    keep = (a >= 0) & (b >= 0)
+    graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(cells.size, cells.size))
+    n, piece = connected_components(graph, directed=False)
+    measure = np.bincount(piece, measures[cells], minlength=n)
+    first = np.full(n, n_cells, dtype=np.int64)
+    np.minimum.at(first, piece, cells)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.lexsort((first, -measure))] = np.arange(n)
+    label[cells] = rank[piece]
+    return label, int(n)
 
 
 def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
@@ -198,7 +217,7 @@ def _check_duplicates(nodes: np.ndarray, cells: np.ndarray) -> None:
 
     used = np.unique(cells)
     x = nodes[used]
-    diameter = float(np.hypot(*(x.max(axis=0) - x.min(axis=0))))
+    diameter = float(np.linalg.norm(x.max(axis=0) - x.min(axis=0)))
     tol = DUPLICATE_TOL * diameter
     pairs = cKDTree(x).query_pairs(tol, output_type="ndarray")
     if len(pairs) == 0:
@@ -206,7 +225,7 @@ def _check_duplicates(nodes: np.ndarray, cells: np.ndarray) -> None:
     pairs = np.sort(used[pairs], axis=1)
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     i, j = (int(k) for k in pairs[0])
-    distance = float(np.hypot(*(nodes[i] - nodes[j])))
+    distance = float(np.linalg.norm(nodes[i] - nodes[j]))
     more = f" ({len(pairs)} such pairs in all)" if len(pairs) > 1 else ""
     raise MeshError(
         f"duplicate nodes: nodes {i} at {nodes[i].tolist()} and {j} at {nodes[j].tolist()} are "
