@@ -18,6 +18,7 @@ from .settings import SolverSettings
 __all__ = [
     "ScenarioError",
     "Segment",
+    "Polygon",
     "Geometry",
     "MeshSpec",
     "Material",
@@ -30,6 +31,8 @@ __all__ = [
 ]
 
 Segment = tuple[tuple[float, float], tuple[float, float]]
+#: a planar convex polygon of a 3-D scenario: its vertices ``[x, y, z]`` in order
+Polygon = tuple[tuple[float, float, float], ...]
 
 
 class ScenarioError(ValueError):
@@ -40,8 +43,13 @@ class ScenarioError(ValueError):
 class Geometry:
     """The body: ``kind = "rectangle"`` (``length × height``, lower-left corner ``origin``),
     ``"annulus"`` (ring of radii ``inner_radius < outer_radius`` about ``center``, meshed
-    with gmsh) or ``"mesh"`` (a mesh ``file`` of quadrilaterals and/or triangles, the
-    triangles split into quadrilaterals: :func:`percussion.mesh.read`)."""
+    with gmsh; with a ``thickness``, the thick ring ``0 ≤ z ≤ thickness`` of hexahedra),
+    ``"box"`` (3-D: ``size = [Lx, Ly, Lz]`` from the corner ``origin = [x, y, z]``) or
+    ``"mesh"`` (a mesh ``file`` of quadrilaterals and/or triangles, the triangles split
+    into quadrilaterals, or of hexahedra: :func:`percussion.mesh.read`).
+
+    :attr:`dim` is 3 for a box or a thick ring, 2 for a rectangle or an annulus, and
+    None for a mesh file (its cells decide)."""
 
     kind: str = "rectangle"
     length: float | None = None
@@ -51,23 +59,41 @@ class Geometry:
     center: tuple[float, float] | None = None  # kind = "annulus"
     inner_radius: float | None = None
     outer_radius: float | None = None
+    size: tuple[float, float, float] | None = None  # kind = "box"
+    thickness: float | None = None  # kind = "annulus" in 3-D
+
+    @property
+    def dim(self) -> int | None:
+        if self.kind == "box" or (self.kind == "annulus" and self.thickness is not None):
+            return 3
+        if self.kind in ("rectangle", "annulus"):
+            return 2
+        return None
 
 
 @dataclass(frozen=True)
 class MeshSpec:
     """Rectangle: ``nx × ny`` cells, or an element size ``size`` (mm) from which
     ``nx = round(length / size)``, ``ny = round(height / size)`` (halves rounded up, at
-    least 1). Annulus: the element size ``size``."""
+    least 1). Box: ``nx × ny × nz`` or ``size`` likewise. Annulus: the element size
+    ``size`` (a thick ring: also through its thickness, or ``nz`` layers)."""
 
     nx: int | None = None
     ny: int | None = None
     size: float | None = None
+    nz: int | None = None
 
     def divisions(self, length: float, height: float) -> tuple[int, int]:
         """``(nx, ny)`` of a ``length × height`` rectangle."""
         if self.size is None:
             return self.nx, self.ny
         return max(1, math.floor(length / self.size + 0.5)), max(1, math.floor(height / self.size + 0.5))
+
+    def divisions_3d(self, size: tuple[float, float, float]) -> tuple[int, int, int]:
+        """``(nx, ny, nz)`` of a box of sides ``size``."""
+        if self.size is None:
+            return self.nx, self.ny, self.nz
+        return tuple(max(1, math.floor(s / self.size + 0.5)) for s in size)
 
 
 @dataclass(frozen=True)
@@ -88,8 +114,9 @@ class Material:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A flat rigid obstacle face: boundary nodes within ``gap`` of ``segment`` touch it.
-    ``normal`` is the obstacle's unit normal pointing toward the body.
+    """A flat rigid obstacle face: boundary nodes within ``gap`` of ``segment`` (2-D) or
+    of the planar convex ``polygon`` (3-D; ``segment`` is then None) touch it. ``normal``
+    is the obstacle's unit normal pointing toward the body (2 or 3 components).
 
     The contact term is ``lambda_n/2 (U_N + U-_N)² + lambda_t/2 |U_T + U-_T|²`` on the
     contact surface (normal and tangential parts of ``U + U-``); the paper's isotropic
@@ -98,12 +125,18 @@ class Obstacle:
     :func:`~.checks.from_dict`); :attr:`normal_constant` and :attr:`tangential_constant`
     are the two constants whichever form was given."""
 
-    segment: Segment
-    normal: tuple[float, float]
+    segment: Segment | None
+    normal: tuple[float, ...]
     lambda_s: float | None = None
     gap: float = 0.0
     lambda_n: float | None = None
     lambda_t: float | None = None
+    polygon: Polygon | None = None
+
+    @property
+    def dim(self) -> int:
+        """2 for a ``segment``, 3 for a ``polygon``."""
+        return 2 if self.polygon is None else 3
 
     @property
     def normal_constant(self) -> float:
@@ -118,31 +151,46 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Clamp:
-    """Boundary nodes on ``segment`` have ``U+ = 0``."""
+    """Boundary nodes on ``segment`` (2-D) or on the planar ``polygon`` (3-D) have the
+    ``components`` of ``U+`` named (``"x"``, ``"y"``, ``"z"``) zero; ``components = None``:
+    every component."""
 
-    segment: Segment
+    segment: Segment | None = None
+    polygon: Polygon | None = None
+    components: tuple[str, ...] | None = None
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.polygon is None else 3
 
 
 @dataclass(frozen=True)
 class Percussion:
-    """External surface percussion on ``segment``: ``impulse`` in N s/mm², per mm of
-    boundary and per mm of depth."""
+    """External surface percussion on ``segment`` (2-D: ``impulse`` in N s/mm², per mm of
+    boundary and per mm of depth) or on the planar ``polygon`` (3-D: ``impulse`` a 3-vector
+    in N s/mm² per mm² of surface)."""
 
-    segment: Segment
-    impulse: tuple[float, float]
+    segment: Segment | None = None
+    impulse: tuple[float, ...] = (0.0, 0.0)
+    polygon: Polygon | None = None
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.polygon is None else 3
 
 
 @dataclass(frozen=True)
 class Before:
     """State before the collision: rigid velocity ``velocity + angular_velocity e_z × (x − x_c)``
+    (3-D: ``velocity`` and ``angular_velocity`` 3-vectors, ``v + ω × (x − x_c)``)
     (``x_c``: the area-weighted mean of the cells' vertex averages, see
     :func:`percussion.mesh.velocity_before`) and uniform damage ``damage``; or, for
     successive collisions, ``from_result``: the ``result.vtu`` of an earlier run on the
     same mesh (TOML key ``from``, relative to the scenario file), whose ``β+`` is the
     damage before and, when ``from_velocity``, whose ``U+`` is the velocity before."""
 
-    velocity: tuple[float, float] = (0.0, 0.0)
-    angular_velocity: float = 0.0
+    velocity: tuple[float, ...] = (0.0, 0.0)
+    angular_velocity: float | tuple[float, float, float] = 0.0
     damage: float = 1.0
     from_result: str | None = None
     from_velocity: bool = False
