@@ -1,7 +1,8 @@
-"""Algebra of the 4-dimensional second-order cone, vectorized over Gauss points.
+"""Algebra of the second-order cone, vectorized over Gauss points.
 
-A cone quantity is a ``(4, ng)`` array (component-major): row 0 the scalar part, rows
-1–3 the vector part. Holds the Jordan product and its inverse, the determinant
+A cone quantity is a ``(k, ng)`` array (component-major) of any cone size ``k`` (4 for
+the plane strain rates, 7 in 3-D): row 0 the scalar part, rows 1 to ``k − 1`` the vector
+part. Holds the Jordan product and its inverse, the determinant
 ``v0² − ||v1||²``, the largest step to the cone boundary, and the Nesterov–Todd scaling
 (Vandenberghe, *The CVXOPT linear and quadratic cone program solvers*, 2010) used by
 :mod:`.interior_point`.
@@ -76,7 +77,7 @@ class NTScaling:
     """Nesterov–Todd scaling ``W = η W̄`` of each cone at ``(s, z)``: ``W z = W⁻¹ s = λ``.
 
     ``W̄ = [[w̄0, w̄1ᵀ], [w̄1, I + w̄1w̄1ᵀ/(1 + w̄0)]]``, ``W̄⁻¹ = J W̄ J``,
-    ``W⁻² = η⁻²(2 v vᵀ − J)`` with ``v = J w̄`` and ``J = diag(1, −1, −1, −1)``."""
+    ``W⁻² = η⁻²(2 v vᵀ − J)`` with ``v = J w̄`` and ``J = diag(1, −1, …, −1)``."""
 
     def __init__(self, s: np.ndarray, z: np.ndarray) -> None:
         ds, dz = np.sqrt(jdet(s)), np.sqrt(jdet(z))

@@ -20,12 +20,15 @@ system is reduced, point by point, to one sparse symmetric positive definite sys
 ``S_g = H_ee − H_et H_teᵀ/(φ_g'' + H_tt)``, ``H = W_g⁻²``.
 
 With ``H = η⁻²(2 v vᵀ − J)`` (``v = J w̄``, the NT scaling point) ``S_g`` is the identity
-plus a rank-one term, ``S_g = η⁻² I + c_g w̄1 w̄1ᵀ``, so each cell's 8×8 block is
-``Σ_g η_g⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ`` with ``E_gᵀE_g`` computed once. The blocks
-are summed into a fixed pattern and factored (:mod:`.factorization`: qdldl's LDLᵀ, or
-MKL PARDISO's Cholesky) with the symbolic analysis done once per problem. Cone
-variables, slacks and multipliers are recovered point by point; arrays of cone
-quantities are stored component-major, ``(4, ng)``.
+plus a rank-one term, ``S_g = η⁻² I + c_g w̄1 w̄1ᵀ``, so each cell's block (``8×8`` for a quadrilateral,
+``24×24`` for a hexahedron: the cell's velocity dofs) is
+``Σ_g η_g⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ``. The blocks are summed into a fixed
+pattern and factored (:mod:`.factorization`: qdldl's LDLᵀ, or MKL PARDISO's Cholesky)
+with the symbolic analysis done once per problem. Cone variables, slacks and
+multipliers are recovered point by point; arrays of cone quantities are stored
+component-major, ``(1 + n_strain, ng)``: cones of size 4 in 2-D (strain rate
+``[Exx, Eyy, √2 Exy]``), 7 in 3-D (``[Exx, Eyy, Ezz, √2 Eyz, √2 Exz, √2 Exy]``). Every
+size is read from the data (:class:`ConeQP`).
 
 The duals ``z_g`` (cones) and ``y`` (inequalities) have the sign and scaling of a conic
 solver's, so the caller turns them into stresses, pressures and reactions unchanged.
@@ -68,22 +71,26 @@ class IPMFailure(RuntimeError):
 class ConeQP:
     """Data of the structured problem (see module docstring), all in scaled units.
 
-    ``E_local[c, g]`` is the ``3×8`` block of ``E`` for Gauss point ``g`` of cell ``c`` on
-    the cell's dofs ``cell_dofs[c]``; ``E`` is the same operator as a sparse matrix. ``G``
+    ``E_local[c, g]`` is the ``n_strain × k`` block of ``E`` for Gauss point ``g`` of cell
+    ``c`` on the cell's ``k`` dofs ``cell_dofs[c]``; ``E`` is the same operator as a sparse
+    matrix (row ``n_strain·p + i``: component ``i`` of point ``p = n_gauss·c + g``). ``G``
     has one row per cell (``G_cell[c]`` on ``cell_dofs[c]``) then one row per contact node
-    (``G_node[j]`` on dofs ``node_dofs[j]``)."""
+    (``G_node[j]`` on its ``d`` dofs ``node_dofs[j]``). The sizes come from the arrays:
+    2-D Q1 ``n_gauss = 4``, ``n_strain = 3``, ``k = 8``, ``d = 2``; 3-D Q1
+    ``n_gauss = 8``, ``n_strain = 6``, ``k = 24``, ``d = 3``; cones of size
+    ``1 + n_strain``."""
 
     P: sp.csr_matrix  # (n, n) SPD on the free dofs
     c: np.ndarray  # (n,)
-    E: sp.csr_matrix  # (3 ng, n)
-    f: np.ndarray  # (ng, 3)
-    E_local: np.ndarray  # (m, 4, 3, 8)
-    cell_dofs: np.ndarray  # (m, 8)
+    E: sp.csr_matrix  # (n_strain ng, n)
+    f: np.ndarray  # (ng, n_strain)
+    E_local: np.ndarray  # (m, n_gauss, n_strain, k), ng = m n_gauss
+    cell_dofs: np.ndarray  # (m, k)
     G: sp.csr_matrix  # (m + nc, n)
     h: np.ndarray  # (m + nc,)
-    G_cell: np.ndarray  # (m, 8)
-    G_node: np.ndarray  # (nc, 2)
-    node_dofs: np.ndarray  # (nc, 2)
+    G_cell: np.ndarray  # (m, k)
+    G_node: np.ndarray  # (nc, d)
+    node_dofs: np.ndarray  # (nc, d)
     clamped: np.ndarray  # (n,) bool
     q: float
 
@@ -98,7 +105,7 @@ class IPMResult:
 
     x: np.ndarray
     t: np.ndarray
-    z: np.ndarray  # (ng, 4) cone duals (point-major, as a conic solver returns them)
+    z: np.ndarray  # (ng, 1 + n_strain) cone duals (point-major, as a conic solver returns them)
     y: np.ndarray  # (m + nc,) inequality duals
     iterations: int
     objective: float
@@ -149,7 +156,8 @@ class _ReducedSystem:
     upper-triangular CSC pattern and factored with the symbolic analysis reused.
 
     ``pos_pair[c, k]`` is the position in the values array of the ``k``-th pair ``i ≤ j``
-    (row-major) of cell ``c``'s local dofs, ``pos_node[j, a, b]`` that of entry ``(a, b)``
+    (row-major) of cell ``c``'s ``k`` local dofs (``k(k+1)/2`` pairs: 36 for a
+    quadrilateral, 300 for a hexahedron), ``pos_node[j, a, b]`` that of entry ``(a, b)``
     of contact node ``j``'s block (``−1`` for the lower triangle); ``−1`` also for the
     clamped rows and columns. ``held_data`` holds ``P`` with those rows and columns
     replaced by the identity, so that adding the blocks at ``pos_*`` gives the matrix.
@@ -159,13 +167,14 @@ class _ReducedSystem:
         n = qp.P.shape[0]
         self.n = n
         dofs = qp.cell_dofs
-        m = dofs.shape[0]
-        rows_el = np.broadcast_to(dofs[:, :, None], (m, 8, 8))
-        cols_el = np.broadcast_to(dofs[:, None, :], (m, 8, 8))
+        m, k = dofs.shape
+        rows_el = np.broadcast_to(dofs[:, :, None], (m, k, k))
+        cols_el = np.broadcast_to(dofs[:, None, :], (m, k, k))
         upper_el = rows_el <= cols_el
         nd = qp.node_dofs
-        rows_nd = np.broadcast_to(nd[:, :, None], (nd.shape[0], 2, 2))
-        cols_nd = np.broadcast_to(nd[:, None, :], (nd.shape[0], 2, 2))
+        d = nd.shape[1]
+        rows_nd = np.broadcast_to(nd[:, :, None], (nd.shape[0], d, d))
+        cols_nd = np.broadcast_to(nd[:, None, :], (nd.shape[0], d, d))
         upper_nd = rows_nd <= cols_nd
         Pu = sp.triu(qp.P, format="coo")
         diag = np.arange(n)
@@ -193,7 +202,7 @@ class _ReducedSystem:
         self.held_data = self.P_data.copy()
         self.held_data[self.clamped_entries] = 0.0
         self.held_data[self.clamped_diag] = 1.0
-        i, j = np.triu_indices(8)
+        i, j = np.triu_indices(k)
         r_pair, c_pair = np.minimum(dofs[:, i], dofs[:, j]), np.maximum(dofs[:, i], dofs[:, j])
         self.pos_pair = np.where(clamped[r_pair] | clamped[c_pair], -1, position(r_pair, c_pair)).astype(np.int64)
         kept_nd = upper_nd & ~(clamped[rows_nd] | clamped[cols_nd])
@@ -203,7 +212,7 @@ class _ReducedSystem:
 
     def values(self, K_cell: np.ndarray, K_node: np.ndarray) -> np.ndarray:
         """The values array of ``P + Σ blocks`` (clamped rows and columns: identity) from
-        the ``(m, 8, 8)`` cell blocks and the ``(nc, 2, 2)`` node blocks."""
+        the ``(m, k, k)`` cell blocks and the ``(nc, d, d)`` node blocks."""
         data = self.P_data.copy()
         data += np.bincount(self.pos_el, weights=K_cell[self.upper_el], minlength=self.nnz)
         if K_node.size:
@@ -235,13 +244,22 @@ class ConeQPSolver:
         self.settings = settings or InteriorPointSettings()
         ng = qp.f.shape[0]
         self.ng, self.n_cell = ng, qp.cell_dofs.shape[0]
-        # E with component-major rows: (E x) reshaped to (3, ng) without a copy
-        order = (3 * np.arange(ng)[None, :] + np.arange(3)[:, None]).ravel()
+        # sizes from the data: n_gauss points per cell, n_strain components, k cell dofs
+        _, self.n_gauss, self.n_strain, self.cell_size = qp.E_local.shape
+        self.cone = 1 + self.n_strain  # the second-order cones' size
+        ns = self.n_strain
+        if qp.f.shape != (ng, ns) or ng != self.n_cell * self.n_gauss or qp.E.shape[0] != ns * ng:
+            raise ValueError(
+                f"ConeQP: E_local {qp.E_local.shape}, f {qp.f.shape} and E {qp.E.shape} disagree on "
+                f"the points and strain components"
+            )
+        # E with component-major rows: (E x) reshaped to (n_strain, ng) without a copy
+        order = (ns * np.arange(ng)[None, :] + np.arange(ns)[:, None]).ravel()
         self.E = qp.E[order].tocsr()
         self.ET = self.E.T.tocsr()
         self.f = np.ascontiguousarray(qp.f.T)
         self.G, self.GT = qp.G.tocsr(), qp.G.T.tocsr()
-        self.E_local = qp.E_local.reshape(self.n_cell, 4, 3, 8)
+        self.E_local = qp.E_local
         self.free = ~qp.clamped
         n = qp.P.shape[0]
         self.factorization = resolve(self.settings.factorization, n, self.settings.pardiso_min_unknowns)
@@ -249,18 +267,18 @@ class ConeQPSolver:
         self.kernels = kernel_set(self.settings, self)
 
     def strain(self, x: np.ndarray) -> np.ndarray:
-        """``E x + f`` as a ``(3, ng)`` array."""
-        return (self.E @ x).reshape(3, self.ng) + self.f
+        """``E x + f`` as a ``(n_strain, ng)`` array."""
+        return (self.E @ x).reshape(self.n_strain, self.ng) + self.f
 
     def _cold_point(self, x, e, dphi):
         """``(s, z, s_l, y)`` of a cold start at ``x``: ``t = ||e|| + cold_shift``, slacks
         ``max(Gx + h, 0) + cold_shift``, ``z0 = φ'(t)`` (at least ``cold_dual_floor`` times
         its mean), ``z1 = 0``, ``y`` centred on the mean ``t z0``."""
         st, ng = self.settings, self.ng
-        s = np.empty((4, ng))
+        s = np.empty((self.cone, ng))
         s[0] = np.sqrt(dot(e, e)) + st.cold_shift
         s[1:] = e
-        z = np.zeros((4, ng))
+        z = np.zeros((self.cone, ng))
         z[0] = dphi(s[0])
         z[0] = np.maximum(z[0], st.cold_dual_floor * max(float(np.mean(z[0])), 1e-300))
         sl = np.maximum(self.G @ x + self.qp.h, 0.0) + st.cold_shift
@@ -274,7 +292,7 @@ class ConeQPSolver:
         ``φ'(t)`` and ``||z1||``)."""
         z_w, y_w = np.ascontiguousarray(np.asarray(warm[0]).T), np.asarray(warm[1])
         scale = float(np.mean(np.abs(z_w[0])))
-        s = np.empty((4, self.ng))
+        s = np.empty((self.cone, self.ng))
         s[0] = np.sqrt(dot(e, e)) + shift
         s[1:] = e
         z = z_w.copy()
@@ -433,7 +451,7 @@ class ConeQPSolver:
                 dx = self.system.solve(rhs)
                 if not np.all(np.isfinite(dx)):
                     raise IPMFailure(f"the reduced Newton system is singular at iteration {it}", factorizations)
-                ds, dz = kern.recover(sc, R2, u, (E @ dx).reshape(3, ng))
+                ds, dz = kern.recover(sc, R2, u, (E @ dx).reshape(self.n_strain, ng))
                 dsl = G @ dx + R4
                 dy = R5 / sl - D * dsl
                 return dx, ds, dz, dsl, dy

@@ -2,8 +2,9 @@
 
 :class:`NumpyKernels` is the vectorized reference implementation of the operations of
 one iteration of :class:`~.interior_point.ConeQPSolver` (NT scaling, cell blocks, Newton
-reduction and recovery, step lengths, ...) on ``(4, ng)`` cone arrays, with the algebra
-of :mod:`.cones`; :mod:`.kernels` fuses the same operations with Numba.
+reduction and recovery, step lengths, ...) on ``(1 + n_strain, ng)`` cone arrays (cones of
+size 4 in 2-D, 7 in 3-D), with the algebra of :mod:`.cones`; :mod:`.kernels` fuses the
+same operations with Numba for cones of size 4, :mod:`.kernels_general` for any size.
 :func:`kernel_set` binds the set ``InteriorPointSettings.kernels`` names to a solver, and
 :func:`preload_kernels` loads the Numba ones before the starts' workers are forked.
 """
@@ -27,7 +28,8 @@ __all__ = ["NumpyKernels", "kernel_set", "preload_kernels"]
 
 class NumpyKernels:
     """The point-wise and cell-wise work of one iteration, vectorized with numpy over
-    ``(4, ng)`` arrays (the reference implementation; :class:`.kernels.NumbaKernels` fuses
+    ``(1 + n_strain, ng)`` arrays, any cone size (the reference implementation;
+    :class:`.kernels.NumbaKernels` and :class:`.kernels_general.NumbaKernelsGeneral` fuse
     each method into one compiled loop with the same interface and results).
 
     ``sc``, the scaling returned by :meth:`scaling` and passed back to the other methods,
@@ -38,9 +40,10 @@ class NumpyKernels:
     def __init__(self, solver: "ConeQPSolver") -> None:
         qp, m = solver.qp, solver.n_cell
         El = solver.E_local
+        _, n_gauss, _, k = El.shape
         self.system = solver.system
         self.E_local = El
-        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, 4, 64)
+        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, n_gauss, k * k)
         self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
         self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
 
@@ -81,11 +84,11 @@ class NumpyKernels:
         """Cell blocks ``Σ_g η⁻² E_gᵀE_g + c_g (E_gᵀw̄1)(E_gᵀw̄1)ᵀ + D_c G_cG_cᵀ`` and node
         blocks ``D_j G_jG_jᵀ``, summed into the system's values array."""
         nt, _, _, _, c_rank, ieta2 = sc
-        m = self.E_local.shape[0]
-        ie = ieta2.reshape(m, 4)
-        K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, 8, 8)
-        Ew = np.matmul(nt.w[1:].T.reshape(m, 4, 1, 3), self.E_local).reshape(m, 4, 8)
-        K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, 4), Ew)
+        m, n_gauss, n_strain, k = self.E_local.shape
+        ie = ieta2.reshape(m, n_gauss)
+        K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, k, k)
+        Ew = np.matmul(nt.w[1:].T.reshape(m, n_gauss, 1, n_strain), self.E_local).reshape(m, n_gauss, k)
+        K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, n_gauss), Ew)
         K_cell += D[:m, None, None] * self.GG_cell
         return self.system.values(K_cell, D[m:, None, None] * self.GG_node)
 
@@ -100,7 +103,7 @@ class NumpyKernels:
     def recover(sc, R2, u, de):
         """``Δs = ((R2 + u0 − H_e0ᵀΔe)/κ, Δe)``, ``Δz = u − W⁻² Δs``."""
         nt, _, kappa, H_e0, _, _ = sc
-        ds = np.empty((4, de.shape[1]))
+        ds = np.empty((1 + de.shape[0], de.shape[1]))
         ds[0] = (R2 + u[0] - dot(H_e0, de)) / kappa
         ds[1:] = de
         return ds, u - nt.apply_inverse_square(ds)
@@ -147,14 +150,18 @@ class NumpyKernels:
 _FALLBACK_WARNED = False
 
 
-def preload_kernels(settings: InteriorPointSettings) -> None:
-    """Load (or compile) the kernels ``settings.kernels`` names in this process, so that the
-    processes forked from it (the starts' workers) inherit them instead of each importing
-    numba and loading them (about 0.35 s of CPU each); nothing for numpy, or where numba
-    cannot be imported (the solver then warns, in the worker)."""
+def preload_kernels(settings: InteriorPointSettings, cone_size: int = 4) -> None:
+    """Load (or compile) the kernels ``settings.kernels`` names for cones of ``cone_size``
+    (``1 + n_strain``: 4 in 2-D, 7 in 3-D) in this process, so that the processes forked
+    from it (the starts' workers) inherit them instead of each importing numba and loading
+    them (about 0.35 s of CPU each); nothing for numpy, or where numba cannot be imported
+    (the solver then warns, in the worker)."""
     if settings.kernels == "numba":
         try:
-            from .kernels import warm_up
+            if cone_size == 4:
+                from .kernels import warm_up
+            else:
+                from .kernels_general import warm_up_general as warm_up
         except Exception:
             return
         warm_up()
@@ -162,13 +169,18 @@ def preload_kernels(settings: InteriorPointSettings) -> None:
 
 def kernel_set(settings: InteriorPointSettings, solver: "ConeQPSolver"):
     """The kernel set ``settings.kernels`` names (:data:`~percussion.scenario.settings.KERNELS`,
-    checked by the settings) bound to ``solver``'s data. ``"numba"`` falls back to numpy,
-    with one warning per process, where numba cannot be imported (not installed, or built
-    for another numpy)."""
+    checked by the settings) bound to ``solver``'s data: for ``"numba"``, the unrolled
+    kernels of :mod:`.kernels` for cones of size 4 (2-D), those of :mod:`.kernels_general`
+    for any other size (``solver.cone``). ``"numba"`` falls back to numpy, with one warning
+    per process, where numba cannot be imported (not installed, or built for another
+    numpy)."""
     global _FALLBACK_WARNED
     if settings.kernels == "numba":
         try:
-            from .kernels import NumbaKernels
+            if solver.cone == 4:
+                from .kernels import NumbaKernels
+            else:
+                from .kernels_general import NumbaKernelsGeneral as NumbaKernels
         except Exception as exc:  # ImportError, or numba refusing this numpy
             if not _FALLBACK_WARNED:
                 warnings.warn(f"numba kernels unavailable ({exc}); the interior point uses numpy", RuntimeWarning, stacklevel=3)

@@ -68,8 +68,8 @@ class VelocitySolution:
     residuals are the relative primal and dual residuals and gap of the solver's last
     iterate; ``note`` says why a fallback was taken."""
 
-    U: np.ndarray  # (2n,) velocity after
-    stress: np.ndarray  # (n_points, 3) Σ_g from the conic duals
+    U: np.ndarray  # (dim n,) velocity after
+    stress: np.ndarray  # (n_points, n_strain) Σ_g from the conic duals
     pressure: np.ndarray  # (m,) P0 pressure p >= 0
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0 (nodal percussion)
     route: VelocityRoute
@@ -80,7 +80,7 @@ class VelocitySolution:
     dual_residual: float = float("nan")
     gap: float = float("nan")
     note: str = ""
-    # the scaled duals of the structured method (cones (ng, 4), inequalities), to warm-start
+    # the scaled duals of the structured method (cones (ng, 1 + n_strain), inequalities), to warm-start
     # the next step; None when Clarabel solved it
     duals: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -124,18 +124,23 @@ class VelocityStep:
         D = p.mean_divergence
         C = p.contact_operator
         nodes = p.contact_nodes
+        dim = p.mesh.dim
+        cells = p.mesh.cells
+        # dof(node, comp) = dim·node + comp; a cell's dofs ordered (local node, component),
+        # the columns of strain_rate_local's blocks
+        cell_dofs = (dim * cells[:, :, None] + np.arange(dim)[None, None, :]).reshape(cells.shape[0], -1)
         return ConeQP(
             P=((V**2 / Js) * K).tocsr(),
             c=(V / Js) * g,
             E=((V / (2 * es)) * p.strain_rate).tocsr(),
             f=(p.strain_rate @ p.U_before).reshape(self.ng, -1) / (2 * es),
             E_local=(V / (2 * es)) * op.strain_rate_local(p.rule),
-            cell_dofs=op.cell_dofs(p.mesh.cells),
+            cell_dofs=cell_dofs,
             G=sp.vstack([h * D, -C], format="csr"),
             h=np.concatenate([(h / V) * (D @ p.U_before), np.zeros(C.shape[0])]),
             G_cell=h * op.mean_divergence_local(p.rule),
             G_node=-p.contact_normals,
-            node_dofs=2 * nodes[:, None] + np.arange(2)[None, :],
+            node_dofs=dim * nodes[:, None] + np.arange(dim)[None, :],
             clamped=clamped,
             q=self.q,
         )
@@ -284,7 +289,7 @@ class VelocityStep:
     def _solution(self, U, z_div, z_con, z_soc, route, status) -> VelocitySolution:
         """Multipliers in physical units from the scaled duals."""
         p = self.problem
-        pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_areas)
+        pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_measures)
         reaction = (self.Js / self.V) * z_con
         stress = -self.Js * z_soc[:, 1:] / (2.0 * self.es * p.weights[:, None])
         return VelocitySolution(U, stress, pressure, reaction, route, status)
