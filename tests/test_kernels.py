@@ -1,9 +1,11 @@
 """The fused Numba kernels of the interior point against its numpy reference.
 
-Each kernel of :class:`percussion.solver.kernels.NumbaKernels` is compared with the same
-method of :class:`percussion.solver.kernel_sets.NumpyKernels` on random data (cone
-points strictly inside, random directions, random Newton right-hand sides) to 1e-12
-relative; a whole velocity step solved with each kernel set reaches the same objective to
+Each kernel of :class:`percussion.solver.kernels.NumbaKernels` (cones of size 4) and of
+:class:`percussion.solver.kernels_general.NumbaKernelsGeneral` (any size: 4, and 7 as in
+3-D) is compared with the same method of :class:`percussion.solver.kernel_sets.NumpyKernels`
+on random data (cone points strictly inside, random directions, random Newton right-hand
+sides) to 1e-12 relative, the cell blocks on a 2-D problem and on a random one of the
+3-D shapes (8 points and 24 dofs per cell, 3×3 node blocks); a whole velocity step solved with each kernel set reaches the same objective to
 1e-9 relative; the ``kernels`` setting is read, checked and falls back to numpy with a
 warning where numba cannot be imported; a function whose cache has nowhere to go is
 compiled without one; a division by zero gives ``inf``/``nan`` as in numpy; the
@@ -40,6 +42,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL_BAR, drawn_damage_and_tangent, make
+from test_cones3d import random_cone_qp
 from percussion.discrete import discretize
 from percussion.scenario import InteriorPointSettings, ScenarioError
 from percussion.solver import kernel_sets
@@ -49,15 +52,20 @@ from percussion.solver.velocity import VelocityStep
 
 kernels = pytest.importorskip("percussion.solver.kernels")
 NumbaKernels = kernels.NumbaKernels
+from percussion.solver.kernels_general import NumbaKernelsGeneral  # noqa: E402  (after the numba check)
+
+# (cone size, Numba kernel set) pairs compared with numpy: the unrolled 2-D kernels, the
+# general ones on the same size, and the general ones on the 3-D cones
+KERNEL_SETS = {"4": (4, NumbaKernels), "4-general": (4, NumbaKernelsGeneral), "7-general": (7, NumbaKernelsGeneral)}
 
 NG = 400
 RTOL = 1e-12
 
 
-def interior(rng, n, depth=(0.01, 2.0)):
-    """``n`` random points strictly inside the 4-dimensional second-order cone, as (4, n),
+def interior(rng, n, depth=(0.01, 2.0), k=4):
+    """``n`` random points strictly inside the second-order cone of size ``k``, as (k, n),
     with scales spread over six decades."""
-    v = rng.normal(size=(3, n)) * 10.0 ** rng.uniform(-3, 3, size=n)
+    v = rng.normal(size=(k - 1, n)) * 10.0 ** rng.uniform(-3, 3, size=n)
     t = np.linalg.norm(v, axis=0) * (1.0 + rng.uniform(*depth, size=n))
     return np.vstack([t, v])
 
@@ -70,17 +78,20 @@ def close(got, want, rtol=RTOL):
     assert np.abs(got - want).max(initial=0.0) <= rtol * scale, float(np.abs(got - want).max() / scale)
 
 
-@pytest.fixture
-def data():
+@pytest.fixture(params=list(KERNEL_SETS))
+def data(request):
+    """Random cone data of one size and the Numba kernel set for it:
+    ``(rng, s, z, a, b, numba)``."""
+    k, numba = KERNEL_SETS[request.param]
     rng = np.random.default_rng(7)
-    s, z = interior(rng, NG), interior(rng, NG)
+    s, z = interior(rng, NG, k=k), interior(rng, NG, k=k)
     a, b = rng.uniform(0.0, 2.0, NG), rng.uniform(0.1, 2.0, NG)
-    return rng, s, z, a, b
+    return rng, s, z, a, b, numba
 
 
 @pytest.mark.parametrize("q", [1.01, 2.0, 1.0])
 def test_point_terms_match_numpy(data, q):
-    rng, s, z, a, b = data
+    rng, s, z, a, b, NumbaKernels = data
     s[0, :20] = 1e-13  # rigid points, below settings.rigid (and outside the cone: not checked here),
     z[1:, :20] *= 1e6  # where ||z1|| > φ'(t) by far: their residual must not count
     ref = NumpyKernels.point_terms(s, z, a, b, q, 1e-11)
@@ -90,13 +101,14 @@ def test_point_terms_match_numpy(data, q):
 
 
 def test_scaling_and_newton_pieces_match_numpy(data):
-    rng, s, z, a, b = data
+    rng, s, z, a, b, NumbaKernels = data
     d2 = rng.uniform(0.0, 1e3, NG)
     ref, got = NumpyKernels.scaling(s, z, d2), NumbaKernels.scaling(s, z, d2)
     nt, lam, kappa, _, c_rank, _ = ref
     for g, r in zip(got, (nt.w, nt.eta, lam, kappa, c_rank)):
         close(g, r)
-    R2, R3, de = rng.normal(size=NG), rng.normal(size=(4, NG)), rng.normal(size=(3, NG))
+    k = s.shape[0]
+    R2, R3, de = rng.normal(size=NG), rng.normal(size=(k, NG)), rng.normal(size=(k - 1, NG))
     u_ref, we_ref = NumpyKernels.reduce_rhs(ref, R2, R3)
     u, we = NumbaKernels.reduce_rhs(got, R2, R3)
     close(u, u_ref), close(we, we_ref)
@@ -110,13 +122,14 @@ def test_scaling_and_newton_pieces_match_numpy(data):
 
 
 def test_step_lengths_and_cone_checks_match_numpy(data):
-    rng, s, z, a, b = data
-    ds, dz = rng.normal(size=(4, NG)) * np.abs(s).max(axis=0), rng.normal(size=(4, NG)) * np.abs(z).max(axis=0)
+    rng, s, z, a, b, NumbaKernels = data
+    k = s.shape[0]
+    ds, dz = rng.normal(size=(k, NG)) * np.abs(s).max(axis=0), rng.normal(size=(k, NG)) * np.abs(z).max(axis=0)
     ds[:, :5] = 0.0  # no direction at some points
     dz[:, 5:10] = z[:, 5:10]  # rays that stay inside
     # into the negative cone (a > 0, b < 0), decisive: short steps
-    ds[:, 10:15] = -100.0 * (s[:, 10:15] + interior(rng, 5) * np.abs(s[:, 10:15]).max(axis=0))
-    dz[:, 15:20] = -300.0 * (z[:, 15:20] + interior(rng, 5) * np.abs(z[:, 15:20]).max(axis=0))
+    ds[:, 10:15] = -100.0 * (s[:, 10:15] + interior(rng, 5, k=k) * np.abs(s[:, 10:15]).max(axis=0))
+    dz[:, 15:20] = -300.0 * (z[:, 15:20] + interior(rng, 5, k=k) * np.abs(z[:, 15:20]).max(axis=0))
     sl, y = rng.uniform(0.1, 1.0, 50), rng.uniform(0.1, 1.0, 50)
     dsl, dy = rng.normal(size=50), rng.normal(size=50)
     args = (s, ds, z, dz, sl, dsl, y, dy)
@@ -142,7 +155,7 @@ def test_step_lengths_and_cone_checks_match_numpy(data):
 
 
 def test_restore_stationarity_matches_numpy(data):
-    rng, s, z, a, b = data
+    rng, s, z, a, b, NumbaKernels = data
     z[0, :30] = np.linalg.norm(z[1:, :30], axis=0) * (1 + 1e-12)  # at the boundary, φ' small: left alone
     a[:30], b[:30] = 0.0, 1e-300
     ref, got = z.copy(), z.copy()
@@ -159,20 +172,31 @@ SLAB = make(
 )
 
 
-@pytest.mark.parametrize("scenario", [make(SMALL_BAR, mesh={"nx": 12, "ny": 3}), SLAB])
-def test_cell_blocks_match_numpy(scenario):
-    """The values of the reduced matrix (cell blocks, node blocks, clamped rows), both ways."""
-    p = discretize(scenario)
-    solver = ConeQPSolver(VelocityStep(p, 1.01).qp, InteriorPointSettings(kernels="numpy"))
+@pytest.mark.parametrize(
+    "case, numba",
+    [("bar", NumbaKernels), ("slab", NumbaKernels), ("bar", NumbaKernelsGeneral), ("slab", NumbaKernelsGeneral),
+     ("hex", NumbaKernelsGeneral)],
+)
+def test_cell_blocks_match_numpy(case, numba):
+    """The values of the reduced matrix (cell blocks, node blocks, clamped rows), both ways:
+    on 2-D problems (8×8 cell blocks, 2×2 node blocks) and on a random one of the 3-D
+    shapes (24×24, 3×3)."""
+    if case == "hex":
+        qp = random_cone_qp(6)[0]
+    else:
+        qp = VelocityStep(discretize(SLAB if case == "slab" else make(SMALL_BAR, mesh={"nx": 12, "ny": 3})), 1.01).qp
+    solver = ConeQPSolver(qp, InteriorPointSettings(kernels="numpy"))
     rng = np.random.default_rng(11)
     ng, nl = solver.ng, solver.qp.h.size
-    s, z = interior(rng, ng), interior(rng, ng)
+    s, z = interior(rng, ng, k=solver.cone), interior(rng, ng, k=solver.cone)
     d2 = rng.uniform(0.0, 10.0, ng)
     D = rng.uniform(0.0, 1e3, nl)
     ref = NumpyKernels(solver).matrix_values(NumpyKernels.scaling(s, z, d2), D)
-    got = NumbaKernels(solver).matrix_values(NumbaKernels.scaling(s, z, d2), D)
+    got = numba(solver).matrix_values(numba.scaling(s, z, d2), D)
     close(got, ref)
     assert np.count_nonzero(ref) > solver.system.n  # the blocks are there
+    if case != "slab":  # contact nodes: their blocks are there
+        assert solver.system.pos_node.size and np.all(ref[solver.system.pos_node[solver.system.pos_node >= 0]] != 0)
 
 
 @pytest.mark.parametrize(
@@ -196,6 +220,25 @@ def test_a_velocity_step_reaches_the_same_objective_with_both_kernel_sets(scenar
     assert got.objective == pytest.approx(ref.objective, rel=1e-9)
     assert max(got.primal_residual, got.dual_residual, got.gap) <= 1e-6
     np.testing.assert_allclose(got.x, ref.x, atol=1e-5)
+
+
+def test_the_general_kernels_take_the_unrolled_kernels_path_on_2d_cones():
+    """A 2-D velocity step (cones of size 4) solved with the kernels for any cone size in
+    place of the unrolled ones: the same iterations and the same point to rounding
+    (:func:`kernel_set` gives the unrolled ones for size 4, the general ones otherwise)."""
+    p = discretize(make(SMALL_BAR))
+    step = VelocityStep(p, 1.01)
+    beta, tangent = drawn_damage_and_tangent(p, 1e-6)
+    a, b = step.point_costs(beta, tangent)
+    solver = ConeQPSolver(step.qp, InteriorPointSettings(kernels="numba"))
+    assert type(solver.kernels) is NumbaKernels
+    ref = solver.solve(a, b, p.U_before / step.V)
+    solver.kernels = NumbaKernelsGeneral(solver)
+    got = solver.solve(a, b, p.U_before / step.V)
+    assert got.iterations == ref.iterations and got.status is ref.status
+    assert got.objective == pytest.approx(ref.objective, rel=1e-12)
+    np.testing.assert_allclose(got.x, ref.x, atol=1e-9 * np.abs(ref.x).max())
+    assert type(ConeQPSolver(random_cone_qp(0)[0]).kernels) is NumbaKernelsGeneral
 
 
 def test_the_kernels_setting_is_read_and_checked():
@@ -259,11 +302,31 @@ print(before == after and min(before.values()) == 1, before, after)
 """
 
 
+_PRELOAD_GENERAL = """
+import numpy as np
+from percussion.scenario import InteriorPointSettings
+from percussion.solver import kernels_general
+from percussion.solver.interior_point import ConeQPSolver
+from percussion.solver.kernel_sets import preload_kernels
+from test_cones3d import random_cone_qp
+
+names = [n for n in kernels_general.__all__ if n not in ("NumbaKernelsGeneral", "warm_up_general")]
+preload_kernels(InteriorPointSettings(), 7)
+before = {n: len(getattr(kernels_general, n).signatures) for n in names}
+qp, a, b = random_cone_qp(0)
+ConeQPSolver(qp).solve(a, b, np.zeros(qp.P.shape[0]))
+after = {n: len(getattr(kernels_general, n).signatures) for n in names}
+print(before == after and min(before.values()) == 1, before, after)
+"""
+
+
 @pytest.mark.slow
-def test_preloading_compiles_what_the_solver_calls():
+@pytest.mark.parametrize("script", [_PRELOAD, _PRELOAD_GENERAL], ids=["cones of 4", "cones of 7"])
+def test_preloading_compiles_what_the_solver_calls(script):
     """``preload_kernels`` (called before the starts' workers are forked) compiles every
     kernel for the very argument types the solver passes: a solve afterwards compiles
-    nothing more (in a fresh process, so that no other test's compilations count)."""
+    nothing more (in a fresh process, so that no other test's compilations count); for
+    the 2-D cones the unrolled kernels, for the 3-D ones the general kernels."""
     import os
     import subprocess
     import sys
@@ -271,14 +334,14 @@ def test_preloading_compiles_what_the_solver_calls():
 
     tests = str(Path(__file__).parent)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")]))
-    out = subprocess.run([sys.executable, "-c", _PRELOAD], env=env, capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout
     assert out.startswith("True"), out
 
 
 def test_kernels_follow_numpy_on_a_division_by_zero(data):
     """A point on its cone's boundary to rounding (``det λ = 0``) gives ``inf``/``nan`` as
     in numpy, which the iteration detects, not a ``ZeroDivisionError``."""
-    rng, s, z, a, b = data
+    rng, s, z, a, b, NumbaKernels = data
     sc = NumbaKernels.scaling(s, z, np.zeros(NG))
     lam = sc[2]
     lam[1:, 0] = 0.0
