@@ -9,9 +9,10 @@ components of each cone, ``k`` read from the arrays: the 3-D strain rates' cones
 
 Notation as in :mod:`.kernels`. A point's algebra (``W v``, ``W⁻¹ v``, ``W⁻² v``, the
 Jordan solve, the step to the boundary) is written once, on a column ``g`` of a
-``(k, ng)`` array; the few vectors one point needs (``W⁻¹Δs``, ``WΔz`` of Mehrotra's
-corrector) live in ``(k, 1)`` scratch arrays allocated once per kernel call. The sums run
-in the order of the numpy code (:mod:`.cones`), so that the results agree with it to
+``(k, ng)`` array, compiled into the kernels that call it (no call, no reference
+counting per point); the vectors a point needs only in passing (``W⁻¹Δs``, ``WΔz`` of
+Mehrotra's corrector) are formed component by component where they are used. The sums
+run in the order of the numpy code (:mod:`.cones`), so that the results agree with it to
 rounding. Compiled on first use and cached as :mod:`.kernels` is (:func:`.kernels._jit`).
 """
 
@@ -19,9 +20,16 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from .kernels import _costs, _jit, _slope
+
+
+def _inline(fn):
+    """A point's algebra, compiled into each kernel that calls it (``inline="always"``:
+    no call, and no reference counting of the arrays it is passed, per point)."""
+    return numba.njit(inline="always", error_model="numpy")(fn)
 
 __all__ = [
     "NumbaKernelsGeneral",
@@ -43,7 +51,7 @@ __all__ = [
 # ---------------------------------------------------------------- one point's algebra
 
 
-@_jit
+@_inline
 def _dot1(u, gu, v, gv):
     """``u1ᵀv1`` of columns ``gu`` of ``u`` and ``gv`` of ``v`` (the vector parts)."""
     acc = u[1, gu] * v[1, gv]
@@ -52,14 +60,14 @@ def _dot1(u, gu, v, gv):
     return acc
 
 
-@_jit
+@_inline
 def _jdet(v, g):
     """``v0² − ||v1||²`` of column ``g`` as ``(v0 − ||v1||)(v0 + ||v1||)``."""
     r = math.sqrt(_dot1(v, g, v, g))
     return (v[0, g] - r) * (v[0, g] + r)
 
 
-@_jit
+@_inline
 def _apply_w(w, eta, g, v, gv, out, go):
     """``out[:, go] = W v[:, gv]`` (``W = η W̄`` of point ``g``; ``out`` may be ``v``)."""
     p = _dot1(w, g, v, gv)
@@ -69,7 +77,7 @@ def _apply_w(w, eta, g, v, gv, out, go):
         out[k, go] = eta * (v[k, gv] + f * w[k, g])
 
 
-@_jit
+@_inline
 def _apply_w_inv(w, eta, g, v, gv, out, go):
     """``out[:, go] = W⁻¹ v[:, gv] = η⁻¹ J W̄ J v`` (``out`` may be ``v``)."""
     p = -_dot1(w, g, v, gv)
@@ -79,7 +87,7 @@ def _apply_w_inv(w, eta, g, v, gv, out, go):
         out[k, go] = (v[k, gv] - f * w[k, g]) / eta
 
 
-@_jit
+@_inline
 def _apply_w_inv2(w, eta, g, v, gv, out, go):
     """``out[:, go] = W⁻² v[:, gv] = η⁻²(2 (Jw̄)(Jw̄ · v) − J v)`` (``out`` may be ``v``)."""
     c = 2.0 * (w[0, g] * v[0, gv] - _dot1(w, g, v, gv))
@@ -89,7 +97,7 @@ def _apply_w_inv2(w, eta, g, v, gv, out, go):
         out[k, go] = (v[k, gv] - c * w[k, g]) / e2
 
 
-@_jit
+@_inline
 def _cone_step(s, gs, d, gd):
     """Largest ``α`` with ``s + α d`` (columns ``gs``, ``gd``) in the cone (``inf`` if the
     ray stays inside): the smallest positive root of ``det(s + α d) = a α² + 2 b α + c``,
@@ -217,47 +225,53 @@ def cone_residuals_general(w, eta, d2, R2, R3, ds, dz):
     ``R3 − (W Δz + W⁻¹ Δs)``."""
     nk, ng = w.shape
     r2, r3 = np.empty(ng), np.empty((nk, ng))
-    b = np.empty((nk, 1))
     for g in range(ng):
         e = eta[g]
         r2[g] = R2[g] - (d2[g] * ds[0, g] - dz[0, g])
-        _apply_w(w, e, g, dz, g, r3, g)
-        _apply_w_inv(w, e, g, ds, g, b, 0)
-        for k in range(nk):
-            r3[k, g] = R3[k, g] - (r3[k, g] + b[k, 0])
+        _apply_w(w, e, g, dz, g, r3, g)  # W Δz, then W⁻¹ Δs added component by component
+        p = -_dot1(w, g, ds, g)
+        f = ds[0, g] + p / (1.0 + w[0, g])
+        r3[0, g] = R3[0, g] - (r3[0, g] + (w[0, g] * ds[0, g] + p) / e)
+        for k in range(1, nk):
+            r3[k, g] = R3[k, g] - (r3[k, g] + (ds[k, g] - f * w[k, g]) / e)
     return r2, r3
 
 
 @_jit
 def complementarity_rhs_general(lam, w, eta, ds, dz, sigma_mu, corrector):
     """:func:`.kernels.complementarity_rhs` for cones of any size: ``λ⁻¹ ∘ r`` with
-    ``r = −λ∘λ`` or, with ``corrector``, ``r = −λ∘λ − (W⁻¹Δs_a)∘(WΔz_a) + σμ e``."""
+    ``r = −λ∘λ`` or, with ``corrector``, ``r = −λ∘λ − (W⁻¹Δs_a)∘(WΔz_a) + σμ e``. The
+    components of ``a = W⁻¹Δs_a`` and ``b = WΔz_a`` are formed where they are used, from
+    ``a0``, ``b0`` and the factors of :func:`_apply_w_inv`, :func:`_apply_w`; ``r1`` is
+    kept in the output, which the Jordan solve then overwrites."""
     nk, ng = lam.shape
     out = np.empty((nk, ng))
-    r, a, b = np.empty((nk, 1)), np.empty((nk, 1)), np.empty((nk, 1))
     for g in range(ng):
         l0 = lam[0, g]
-        ll = l0 * l0  # the sums from the first component, as numpy's
+        r0 = l0 * l0  # the sums from the first component, as numpy's
         for k in range(1, nk):
-            ll += lam[k, g] * lam[k, g]
-        r[0, 0] = -ll
+            r0 += lam[k, g] * lam[k, g]
+        r0 = -r0
         for k in range(1, nk):
-            r[k, 0] = -(l0 * lam[k, g] + l0 * lam[k, g])
+            out[k, g] = -(l0 * lam[k, g] + l0 * lam[k, g])
         if corrector:
-            e = eta[g]
-            _apply_w_inv(w, e, g, ds, g, a, 0)
-            _apply_w(w, e, g, dz, g, b, 0)
-            ab = a[0, 0] * b[0, 0]
+            e, w0 = eta[g], w[0, g]
+            pa = -_dot1(w, g, ds, g)
+            fa = ds[0, g] + pa / (1.0 + w0)
+            pb = _dot1(w, g, dz, g)
+            fb = dz[0, g] + pb / (1.0 + w0)
+            a0, b0 = (w0 * ds[0, g] + pa) / e, e * (w0 * dz[0, g] + pb)
+            ab = a0 * b0
             for k in range(1, nk):
-                ab += a[k, 0] * b[k, 0]
-            r[0, 0] = r[0, 0] - ab + sigma_mu
-            for k in range(1, nk):
-                r[k, 0] = r[k, 0] - (a[0, 0] * b[k, 0] + b[0, 0] * a[k, 0])
+                ak, bk = (ds[k, g] - fa * w[k, g]) / e, e * (dz[k, g] + fb * w[k, g])
+                ab += ak * bk
+                out[k, g] = out[k, g] - (a0 * bk + b0 * ak)
+            r0 = r0 - ab + sigma_mu
         # x with λ ∘ x = r: x0 = (λ0 r0 − λ1ᵀr1)/det λ, x1 = (r1 − x0 λ1)/λ0
-        x0 = (l0 * r[0, 0] - _dot1(lam, g, r, 0)) / _jdet(lam, g)
+        x0 = (l0 * r0 - _dot1(lam, g, out, g)) / _jdet(lam, g)
         out[0, g] = x0
         for k in range(1, nk):
-            out[k, g] = (r[k, 0] - x0 * lam[k, g]) / l0
+            out[k, g] = (out[k, g] - x0 * lam[k, g]) / l0
     return out
 
 
@@ -291,17 +305,27 @@ def gap_after_general(s, ds, z, dz, sl, dsl, y, dy, alpha):
 
 @_jit
 def inside_after_general(s, ds, z, dz, alpha):
-    """Whether ``s + αΔs`` and ``z + αΔz`` are strictly inside every cone."""
+    """Whether ``s + αΔs`` and ``z + αΔz`` are strictly inside every cone
+    (``v0 > 0`` and ``det v = (v0 − ||v1||)(v0 + ||v1||) > 0``)."""
     nk = s.shape[0]
-    v = np.empty((nk, 1))
     for g in range(s.shape[1]):
-        for k in range(nk):
-            v[k, 0] = s[k, g] + alpha * ds[k, g]
-        if not (v[0, 0] > 0 and _jdet(v, 0) > 0):
+        v0 = s[0, g] + alpha * ds[0, g]
+        v = s[1, g] + alpha * ds[1, g]
+        vv = v * v
+        for k in range(2, nk):
+            v = s[k, g] + alpha * ds[k, g]
+            vv += v * v
+        r = math.sqrt(vv)
+        if not (v0 > 0 and (v0 - r) * (v0 + r) > 0):
             return False
-        for k in range(nk):
-            v[k, 0] = z[k, g] + alpha * dz[k, g]
-        if not (v[0, 0] > 0 and _jdet(v, 0) > 0):
+        v0 = z[0, g] + alpha * dz[0, g]
+        v = z[1, g] + alpha * dz[1, g]
+        vv = v * v
+        for k in range(2, nk):
+            v = z[k, g] + alpha * dz[k, g]
+            vv += v * v
+        r = math.sqrt(vv)
+        if not (v0 > 0 and (v0 - r) * (v0 + r) > 0):
             return False
     return True
 
@@ -329,7 +353,8 @@ def assemble_general(data, pos_pair, pos_node, E_local, w, eta, c_rank, D, G_cel
     ``D_j G_j G_jᵀ`` to ``data`` at ``pos_pair``, ``pos_node`` (``−1``: not assembled)."""
     m, n_gauss, n_s, nd = E_local.shape
     nr = n_gauss * (n_s + 1)
-    Bt, WBt = np.empty((nd, nr)), np.empty((nd, nr))  # transposed: the sums run along rows
+    B, WB = np.empty((nr, nd)), np.empty((nr, nd))
+    K = np.empty((nd, nd))
     for c in range(m):
         for gl in range(n_gauss):
             g = n_gauss * c + gl
@@ -337,26 +362,31 @@ def assemble_general(data, pos_pair, pos_node, E_local, w, eta, c_rank, D, G_cel
             r0 = (n_s + 1) * gl
             for j in range(nd):
                 e = E_local[c, gl, 0, j]
-                Bt[j, r0] = e
-                WBt[j, r0] = ie * e
+                B[r0, j] = e
+                WB[r0, j] = ie * e
                 ew = w[1, g] * e
                 for k in range(1, n_s):
                     e = E_local[c, gl, k, j]
-                    Bt[j, r0 + k] = e
-                    WBt[j, r0 + k] = ie * e
+                    B[r0 + k, j] = e
+                    WB[r0 + k, j] = ie * e
                     ew += w[k + 1, g] * e
-                Bt[j, r0 + n_s] = ew
-                WBt[j, r0 + n_s] = c_rank[g] * ew
+                B[r0 + n_s, j] = ew
+                WB[r0 + n_s, j] = c_rank[g] * ew
+        # K = Σ_r WB[r]ᵀ B[r] as rank-one updates: independent along j, so the compiler
+        # vectorizes them (the whole square: a triangular j range runs 3× slower)
+        K[:] = 0.0
+        for r in range(nr):
+            for i in range(nd):
+                wi = WB[r, i]
+                for j in range(nd):
+                    K[i, j] += wi * B[r, j]
         kp = 0
         for i in range(nd):
             for j in range(i, nd):
                 p = pos_pair[c, kp]
                 kp += 1
                 if p >= 0:
-                    k_ij = 0.0
-                    for r in range(nr):
-                        k_ij += WBt[i, r] * Bt[j, r]
-                    data[p] += k_ij + D[c] * (G_cell[c, i] * G_cell[c, j])
+                    data[p] += K[i, j] + D[c] * (G_cell[c, i] * G_cell[c, j])
     nn = pos_node.shape[1]
     for n in range(pos_node.shape[0]):
         for i in range(nn):
