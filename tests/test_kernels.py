@@ -31,6 +31,14 @@ entries → same test (the SLAB case has clamps); ``kernel_set`` ignoring the se
 (``kernels.name`` check); ``_jit`` without the ``RuntimeError`` fallback →
 ``test_a_kernel_without_a_cache_directory_is_compiled_without_one``; ``_jit`` with
 ``error_model="python"`` → ``test_kernels_follow_numpy_on_a_division_by_zero``;
+in :mod:`percussion.solver.kernels_general`: ``max_step_general`` skipping the ``z``
+cones, or ``_cone_step`` the last component → ``test_step_lengths_and_cone_checks_match_numpy[7-general]``;
+``restore_stationarity_general`` without the margin test → ``test_restore_stationarity_matches_numpy[7-general]``;
+``_dot1`` skipping the last component → ``test_point_terms_match_numpy[7-general-1.01]``;
+``recover_general`` with ``Δz = u + W⁻²Δs``, ``cone_residuals_general`` with ``+ Δz0`` →
+``test_scaling_and_newton_pieces_match_numpy[7-general]``; ``assemble_general`` skipping the
+node blocks → ``test_cell_blocks_match_numpy[hex-…]``; ``NumpyKernels.matrix_values``
+taking every chunk's weights from the first cells → ``[hex-chunked-…]``;
 ``warm_up`` passing read-only ``a``, ``b`` (``np.broadcast_to``), and
 ``ConeQPSolver.solve`` passing them read-only (its ``np.array`` copies undone) →
 ``test_preloading_compiles_what_the_solver_calls``.
@@ -175,13 +183,15 @@ SLAB = make(
 @pytest.mark.parametrize(
     "case, numba",
     [("bar", NumbaKernels), ("slab", NumbaKernels), ("bar", NumbaKernelsGeneral), ("slab", NumbaKernelsGeneral),
-     ("hex", NumbaKernelsGeneral)],
+     ("hex", NumbaKernelsGeneral), ("hex-chunked", NumbaKernelsGeneral)],
 )
-def test_cell_blocks_match_numpy(case, numba):
+def test_cell_blocks_match_numpy(case, numba, monkeypatch):
     """The values of the reduced matrix (cell blocks, node blocks, clamped rows), both ways:
     on 2-D problems (8×8 cell blocks, 2×2 node blocks) and on a random one of the 3-D
-    shapes (24×24, 3×3)."""
-    if case == "hex":
+    shapes (24×24, 3×3; numpy forms those blocks by chunks of cells: 3 and 1 here)."""
+    if case.startswith("hex"):
+        if case == "hex-chunked":
+            monkeypatch.setattr(kernel_sets, "_CHUNK", 3)
         qp = random_cone_qp(6)[0]
     else:
         qp = VelocityStep(discretize(SLAB if case == "slab" else make(SMALL_BAR, mesh={"nx": 12, "ny": 3})), 1.01).qp

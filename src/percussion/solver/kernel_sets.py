@@ -26,6 +26,10 @@ if TYPE_CHECKING:
 __all__ = ["NumpyKernels", "kernel_set", "preload_kernels"]
 
 
+_ETE_MAX = 256  # values of E_gᵀE_g kept per cell (a 2-D cell's 4 × 64)
+_CHUNK = 1024  # cells per batched product where they are not kept (bounds the temporaries)
+
+
 class NumpyKernels:
     """The point-wise and cell-wise work of one iteration, vectorized with numpy over
     ``(1 + n_strain, ng)`` arrays, any cone size (the reference implementation;
@@ -43,7 +47,10 @@ class NumpyKernels:
         _, n_gauss, _, k = El.shape
         self.system = solver.system
         self.E_local = El
-        self.EtE = np.einsum("cgki,cgkj->cgij", El, El).reshape(m, n_gauss, k * k)
+        # E_gᵀE_g once per point where it is small (2-D: 4 × 64 values a cell); for larger
+        # cells (3-D: 8 × 576, 37 kB a cell) the blocks are formed from E_local each time
+        self.EtE = (np.einsum("cgki,cgkj->cgij", El, El).reshape(m, n_gauss, k * k)
+                    if n_gauss * k * k <= _ETE_MAX else None)
         self.GG_cell = qp.G_cell[:, :, None] * qp.G_cell[:, None, :]
         self.GG_node = qp.G_node[:, :, None] * qp.G_node[:, None, :]
 
@@ -86,7 +93,15 @@ class NumpyKernels:
         nt, _, _, _, c_rank, ieta2 = sc
         m, n_gauss, n_strain, k = self.E_local.shape
         ie = ieta2.reshape(m, n_gauss)
-        K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, k, k)
+        if self.EtE is not None:
+            K_cell = np.matmul(ie[:, None, :], self.EtE).reshape(m, k, k)
+        else:  # Σ_g η_g⁻² E_gᵀE_g = Eᵀ diag(η⁻²) E over the cell's n_gauss·n_strain rows, by chunks
+            E_rows = self.E_local.reshape(m, n_gauss * n_strain, k)
+            ie_rows = np.repeat(ie, n_strain, axis=1)
+            K_cell = np.empty((m, k, k))
+            for c0 in range(0, m, _CHUNK):
+                Ec = E_rows[c0:c0 + _CHUNK]
+                np.matmul(Ec.transpose(0, 2, 1) * ie_rows[c0:c0 + _CHUNK, None, :], Ec, out=K_cell[c0:c0 + _CHUNK])
         Ew = np.matmul(nt.w[1:].T.reshape(m, n_gauss, 1, n_strain), self.E_local).reshape(m, n_gauss, k)
         K_cell += np.matmul(Ew.transpose(0, 2, 1) * c_rank.reshape(m, 1, n_gauss), Ew)
         K_cell += D[:m, None, None] * self.GG_cell
