@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from percussion.mesh.hex import box
 from percussion.scenario import InteriorPointSettings
 from percussion.solver.cones import NTScaling, jdet, jordan, jordan_solve, max_step_soc
+from percussion.solver.factorization import pardiso_available, resolve
 from percussion.solver.interior_point import ConeQP, ConeQPSolver, IPMStatus
 
 N_GAUSS, N_STRAIN, DIM = 8, 6, 3
@@ -131,14 +132,19 @@ def objective(qp, x, a, b):
     return 0.5 * x @ (qp.P @ x) + qp.c @ x + float(np.sum(a * t + b * t**qp.q))
 
 
-@pytest.mark.parametrize("kernels", ["numpy", "numba"])
-@pytest.mark.parametrize("seed, q", [(0, 1.5), (1, 1.01), (2, 1.9)])
-def test_the_structured_solver_matches_clarabel(kernels, seed, q):
+@pytest.mark.parametrize(
+    "kernels, factorization, seed, q",
+    [(k, "auto", seed, q) for k in ("numpy", "numba") for seed, q in ((0, 1.5), (1, 1.01), (2, 1.9))]
+    + [("numba", "qdldl", 0, 1.5)],
+)
+def test_the_structured_solver_matches_clarabel(kernels, factorization, seed, q):
     """Cones of size 7, 8 points and 24 dofs per cell, 3×3 node blocks, clamps: the
-    structured method and Clarabel reach the same objective (1e-8 relative) and ``x``."""
+    structured method and Clarabel reach the same objective (1e-8 relative) and ``x``
+    (``auto``: PARDISO where MKL is installed, as at any size in 3-D; and qdldl)."""
     qp, a, b = random_cone_qp(seed, q=q)
-    solver = ConeQPSolver(qp, InteriorPointSettings(kernels=kernels))
+    solver = ConeQPSolver(qp, InteriorPointSettings(kernels=kernels, factorization=factorization))
     assert solver.kernels.name == kernels and solver.cone == 7 and solver.n_gauss == 8 and solver.cell_size == 24
+    assert solver.dim == 3 and solver.factorization == ("qdldl" if factorization == "qdldl" else resolve("auto", 1, 10**9, 3))
     assert solver.system.pos_node.shape == (4, 3, 3) and solver.system.pos_pair.shape == (qp.cell_dofs.shape[0], 300)
     res = solver.solve(a, b, np.zeros(qp.P.shape[0]))
     assert res.status is IPMStatus.SOLVED and res.iterations > 3
@@ -233,3 +239,15 @@ def test_max_step_lands_on_the_boundary_of_a_7_cone():
         assert p[0] == pytest.approx(np.linalg.norm(p[1:]), abs=1e-9 * (1 + abs(p[0])))
         inside = s[:, g] + 0.999 * alpha * ds[:, g]
         assert inside[0] > np.linalg.norm(inside[1:])
+
+
+@pytest.mark.skipif(not pardiso_available(), reason="MKL PARDISO not installed")
+def test_auto_is_pardiso_at_any_size_in_3d():
+    """In 3-D qdldl's fill-in makes it slower than PARDISO at every size (1.4× at 192
+    unknowns): ``auto`` takes PARDISO whatever ``pardiso_min_unknowns``; 2-D keeps the
+    threshold."""
+    assert resolve("auto", 10, 10_000, 3) == "pardiso"
+    assert resolve("auto", 10, 10_000, 2) == "qdldl" and resolve("auto", 10_000, 10_000, 2) == "pardiso"
+    assert resolve("qdldl", 10, 10_000, 3) == "qdldl"
+    qp = random_cone_qp(0)[0]
+    assert ConeQPSolver(qp, InteriorPointSettings(pardiso_min_unknowns=10**9)).factorization == "pardiso"

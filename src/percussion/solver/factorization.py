@@ -10,7 +10,8 @@ analysis are done once, each iteration refactors numerically and back-substitute
 upper-triangular CSC pattern. Two implementations, chosen by
 ``InteriorPointSettings.factorization`` (:data:`~percussion.scenario.settings.FACTORIZATIONS`;
 the default, ``"auto"``, is PARDISO from ``pardiso_min_unknowns`` unknowns where MKL is
-installed — a core dependency on x86-64 — and qdldl otherwise, :func:`resolve`):
+installed — a core dependency on x86-64 —, at any size in 3-D, and qdldl otherwise,
+:func:`resolve`):
 
 * :class:`QdldlFactorization` (``"qdldl"``): qdldl's simplicial LDLᵀ with an
   AMD ordering (Apache-2.0, a core dependency). No pivoting, so the numerically singular
@@ -216,14 +217,17 @@ class PardisoFactorization:
             pass
 
 
-def resolve(name: str, n: int, pardiso_min_unknowns: int) -> str:
-    """The factorization ``name`` stands for on a matrix of ``n`` unknowns: ``"auto"`` is
-    ``"pardiso"`` where MKL PARDISO can be loaded (a core dependency on x86-64) and
-    ``n ≥ pardiso_min_unknowns`` (below, qdldl is as fast and needs no MKL), ``"qdldl"``
-    otherwise; any other name stands for itself."""
+def resolve(name: str, n: int, pardiso_min_unknowns: int, dim: int = 2) -> str:
+    """The factorization ``name`` stands for on a matrix of ``n`` unknowns of a problem in
+    ``dim`` dimensions: ``"auto"`` is ``"pardiso"`` where MKL PARDISO can be loaded (a core
+    dependency on x86-64) and, in 2-D, ``n ≥ pardiso_min_unknowns`` (below, qdldl is as
+    fast and needs no MKL); in 3-D at any size (a hexahedron couples 81 nodes, and
+    qdldl's simplicial factor fills in far more: 1.4× PARDISO's time at 192 unknowns,
+    4.6× at 1,536, 27× at 10,125, ``benchmarks/bench_kernels.py``); ``"qdldl"``
+    otherwise. Any other name stands for itself."""
     if name != "auto":
         return name
-    return "pardiso" if n >= pardiso_min_unknowns and pardiso_available() else "qdldl"
+    return "pardiso" if (dim == 3 or n >= pardiso_min_unknowns) and pardiso_available() else "qdldl"
 
 
 def factorization(name: str, indices: np.ndarray, indptr: np.ndarray, n: int):

@@ -262,7 +262,8 @@ class ConeQPSolver:
         self.E_local = qp.E_local
         self.free = ~qp.clamped
         n = qp.P.shape[0]
-        self.factorization = resolve(self.settings.factorization, n, self.settings.pardiso_min_unknowns)
+        self.dim = qp.node_dofs.shape[1]  # a node's velocity components
+        self.factorization = resolve(self.settings.factorization, n, self.settings.pardiso_min_unknowns, self.dim)
         self.system = _ReducedSystem(qp, self.factorization)
         self.kernels = kernel_set(self.settings, self)
 
