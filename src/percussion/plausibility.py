@@ -68,10 +68,13 @@ def check_collision(scenario, c_nodes: np.ndarray, c_normals: np.ndarray, c_owne
     """The rule of the module docstring: raise :class:`~percussion.scenario.ScenarioError`
     when nothing collides; return the warnings (a list of strings) where some contact
     nodes separate. ``c_owner`` is the obstacle index of each contact node row,
-    ``U_before`` the nodal velocity before, ``(n, 2)``."""
+    ``c_normals`` their normals ``(n_c, dim)``, ``U_before`` the nodal velocity before,
+    ``(n, dim)`` (or interleaved, ``(dim n,)``)."""
     from .scenario import ScenarioError
 
-    U = np.asarray(U_before, dtype=float).reshape(-1, 2)
+    U = np.asarray(U_before, dtype=float)
+    if U.ndim == 1:
+        U = U.reshape(-1, np.shape(c_normals)[1])
     V = float(np.linalg.norm(U, axis=1).max(initial=0.0))
     approach = np.einsum("ij,ij->i", U[c_nodes], c_normals) if c_nodes.size else np.zeros(0)
     tol = GRAZING * V
@@ -123,7 +126,8 @@ def speed_scales(material, h: float) -> dict[str, float]:
 
 def speed_warning(material, h: float, V: float, shown: str) -> str | None:
     """The warning of the module docstring for impact speed ``V`` (mm/s), or None;
-    ``shown`` is how the speed was given (e.g. ``before.velocity = [0.5, -1.0]``)."""
+    ``shown`` is how the speed was given (e.g. ``before.velocity = [0.5, -1.0]``, or three
+    components in 3-D)."""
     scales = speed_scales(material, h)
     if not scales or not 0 < V < MM_PER_S_SUSPECT or V >= SLOW * min(scales.values()):
         return None

@@ -22,10 +22,10 @@ __all__ = ["Result"]
 class Result:
     scenario: Scenario
     problem: DiscreteProblem
-    U: np.ndarray  # (2n,) interleaved velocity after the collision
+    U: np.ndarray  # (dim n,) interleaved velocity after the collision
     beta: np.ndarray  # (n,) damage after the collision
     q: float
-    stress: np.ndarray  # (n_points, 3) percussion stress Σ_g (eq. 18 without −pI)
+    stress: np.ndarray  # (n_points, n_strain) percussion stress Σ_g (eq. 18 without −pI)
     pressure: np.ndarray  # (m,) P0 pressure p ≥ 0 (eq. 22)
     contact_reaction: np.ndarray  # (n_c,) nodal r_N ≥ 0 (eq. 21)
     kkt: dict
@@ -54,12 +54,12 @@ class Result:
 
     @property
     def U_plus(self) -> np.ndarray:
-        """Nodal velocity after the collision, ``(n, 2)``."""
-        return self.U.reshape(-1, 2)
+        """Nodal velocity after the collision, ``(n, dim)``."""
+        return self.U.reshape(-1, self.problem.dim)
 
     @property
     def U_before(self) -> np.ndarray:
-        return self.problem.U_before.reshape(-1, 2)
+        return self.problem.U_before.reshape(-1, self.problem.dim)
 
     @property
     def beta_plus(self) -> np.ndarray:
@@ -90,7 +90,8 @@ class Result:
     @cached_property
     def strain_rate_norm(self) -> np.ndarray:
         """Cell mean over the Gauss points of ``||E(U+)||``."""
-        e = (self.problem.strain_rate @ self.U).reshape(-1, 4, 3)
+        p = self.problem
+        e = (p.strain_rate @ self.U).reshape(-1, p.rule.n_gauss, p.n_strain)
         return np.linalg.norm(e, axis=2).mean(axis=1)
 
     def kinetic_energy(self, U: np.ndarray) -> float:

@@ -9,7 +9,7 @@ One class per term (as CVXPY's atoms or dolfinx_optim's convex terms with their
 post-processing need of it, all derived from the same formula:
 
 * ``value(U, β)``, the term evaluated by the discretization's quadrature;
-* ``force(U, β)`` = ``∂J_t/∂U`` (nodal, ``(2n,)``) and ``damage_gradient(β, t)`` =
+* ``force(U, β)`` = ``∂J_t/∂U`` (nodal, ``(dim n,)``) and ``damage_gradient(β, t)`` =
   ``∂J_t/∂β`` (nodal, ``(n,)``; ``t = ||e||`` at the Gauss points, for the terms that see
   the strain rate);
 * its part of the **velocity step**: ``velocity_quadratic()`` = ``(A, b)`` with
@@ -79,7 +79,7 @@ def _per_cell(problem: DiscreteProblem, at_points: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Energy:
     """A term's share of the energy of the collision, ``work = Σ heat + Σ stored − supplied``:
-    ``work`` (N·mm per mm of depth), ``heat`` the dissipated work per cell by part
+    ``work`` (N·mm; per mm of depth in 2-D), ``heat`` the dissipated work per cell by part
     (``post.thermal`` names the parts), ``stored`` the change of the energy the term
     stores, per cell, ``supplied`` the work brought from outside."""
 
@@ -129,7 +129,7 @@ class Term:
         raise NotImplementedError
 
     def force(self, U: np.ndarray, beta: np.ndarray) -> np.ndarray:
-        """``∂J_t/∂U``, nodal ``(2n,)``; the terms of ``||e||`` through their stress."""
+        """``∂J_t/∂U``, nodal ``(dim n,)``; the terms of ``||e||`` through their stress."""
         if not self.strain_rate:
             return np.zeros_like(self.problem.U_before)
         p = self.problem
@@ -410,8 +410,8 @@ class Contact(Term):
         facets = p.contact_facets
         if len(facets) == 0:
             return np.zeros(0)
-        s = (U + p.U_before).reshape(p.n_nodes, -1)[facets]  # (f, 2 ends, dim)
-        M = op.facet_mass_local(p.mesh.nodes, facets)  # (f, 2, 2)
+        s = (U + p.U_before).reshape(p.n_nodes, -1)[facets]  # (f, facet nodes, dim)
+        M = op.facet_mass_local(p.mesh.nodes, facets)  # (f, facet nodes, facet nodes)
         return 0.5 * np.einsum("fab,fai,fij,fbj->f", M, s, p.contact_facet_blocks, s)
 
     def energy(self, U, beta=None):

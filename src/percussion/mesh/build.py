@@ -54,16 +54,23 @@ def coarser(scenario: Scenario) -> Scenario | None:
     return None
 
 
-def velocity_before(scenario: Scenario, mesh: QuadMesh) -> np.ndarray:
-    """Nodal rigid velocity ``U-(x) = v + ω e_z × (x − x_c)`` of ``[before]``, shape ``(n, 2)``.
+def velocity_before(scenario: Scenario, mesh) -> np.ndarray:
+    """Nodal rigid velocity ``U-(x)`` of ``[before]``, shape ``(n, dim)``: in 2-D
+    ``v + ω e_z × (x − x_c)`` (``ω`` a number), in 3-D ``v + ω × (x − x_c)`` (``ω`` a
+    3-vector; a number there is ``ω e_z``).
 
     ``x_c = Σ_K |K| x̄_K / Σ_K |K|``: the mean of the cells' vertex averages ``x̄_K`` (the
-    mean of a cell's four corners) weighted by the cells' areas ``|K|``. It is the area
-    centroid of the body when every cell is a parallelogram, and close to it otherwise.
+    mean of a cell's corners) weighted by the cells' measures ``|K|`` (areas, volumes). It
+    is the centroid of the body when every cell is a parallelogram (parallelepiped), and
+    close to it otherwise.
     """
-    a = mesh.cell_areas
+    a = mesh.cell_measures
     centroid = (a[:, None] * mesh.cell_centroids).sum(axis=0) / a.sum()
     d = mesh.nodes - centroid
     omega = scenario.before.angular_velocity
     v = np.asarray(scenario.before.velocity, dtype=float)
+    if mesh.dim == 3:
+        # a number is a rotation about e_z, as in 2-D
+        omega = np.array([0.0, 0.0, omega]) if np.ndim(omega) == 0 else np.asarray(omega, dtype=float)
+        return v[None, :] + np.cross(omega[None, :], d)
     return v[None, :] + omega * np.column_stack([-d[:, 1], d[:, 0]])

@@ -55,7 +55,7 @@ def kkt_residual(
     w = problem.weights
     smooth = J.force(U, beta, smooth_only=True)  # the terms quadratic in U: a formula everywhere
     internal = problem.strain_rate.T @ (w[:, None] * stress).ravel()
-    areas = problem.mesh.cell_areas
+    areas = problem.mesh.cell_measures  # |K|: areas (2-D) or volumes (3-D)
     pressure_force = -(problem.mean_divergence.T @ (areas * pressure))
     reaction_force = problem.contact_operator.T @ reaction
     forces = [smooth, internal, pressure_force, reaction_force]
@@ -66,7 +66,7 @@ def kkt_residual(
 
     div = problem.mean_divergence @ (U + problem.U_before)
     un = problem.contact_operator @ U
-    energy = mat.rho * V**2 * problem.area
+    energy = mat.rho * V**2 * problem.measure
     complementarity = float(
         (np.abs(areas * pressure * div).sum() + np.abs(reaction * un).sum()) / energy
         + (np.maximum(-pressure, 0) * areas).sum() * V / (problem.mesh.h * energy)

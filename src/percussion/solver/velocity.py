@@ -69,7 +69,7 @@ class VelocitySolution:
     iterate; ``note`` says why a fallback was taken."""
 
     U: np.ndarray  # (2n,) velocity after
-    stress: np.ndarray  # (n_points, 3) Σ_g from the conic duals
+    stress: np.ndarray  # (n_points, n_strain) Σ_g from the conic duals
     pressure: np.ndarray  # (m,) P0 pressure p >= 0
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0 (nodal percussion)
     route: VelocityRoute
@@ -80,7 +80,7 @@ class VelocitySolution:
     dual_residual: float = float("nan")
     gap: float = float("nan")
     note: str = ""
-    # the scaled duals of the structured method (cones (ng, 4), inequalities), to warm-start
+    # the scaled duals of the structured method (cones (ng, 1 + n_strain), inequalities), to warm-start
     # the next step; None when Clarabel solved it
     duals: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -104,8 +104,9 @@ class VelocityStep:
         self.V = problem.velocity_scale()
         self.h = problem.mesh.h
         self.es = self.V / self.h
-        self.Js = mat.rho * self.V**2 * problem.area
+        self.Js = mat.rho * self.V**2 * problem.measure
         self.nf, self.ng = problem.free_dofs.size, problem.rule.n_points
+        self.cone_size = 1 + problem.n_strain  # (t_g, e_g): 4 in 2-D, 7 in 3-D
         self.power = self.q > 1.0
         self.settings = settings
         self.method = settings.velocity_solver
@@ -130,12 +131,12 @@ class VelocityStep:
             E=((V / (2 * es)) * p.strain_rate).tocsr(),
             f=(p.strain_rate @ p.U_before).reshape(self.ng, -1) / (2 * es),
             E_local=(V / (2 * es)) * op.strain_rate_local(p.rule),
-            cell_dofs=op.cell_dofs(p.mesh.cells),
+            cell_dofs=op.cell_dofs(p.mesh.cells, p.dim),
             G=sp.vstack([h * D, -C], format="csr"),
             h=np.concatenate([(h / V) * (D @ p.U_before), np.zeros(C.shape[0])]),
             G_cell=h * op.mean_divergence_local(p.rule),
             G_node=-p.contact_normals,
-            node_dofs=2 * nodes[:, None] + np.arange(2)[None, :],
+            node_dofs=p.dim * nodes[:, None] + np.arange(p.dim)[None, :],
             clamped=clamped,
             q=self.q,
         )
@@ -166,20 +167,21 @@ class VelocityStep:
         b_div = (h / V) * (problem.mean_divergence @ problem.U_before)
         A_con = sp.hstack([C, sp.csc_matrix((nc, nvar - nf))])
         b_con = np.zeros(nc)
-        # second-order cones (t̂_g, ê_g), ê = B(V û + U-)/(2 es)
+        # second-order cones (t̂_g, ê_g) of size 1 + n_strain, ê = B(V û + U-)/(2 es)
+        nk = self.cone_size
         Be = (-(V / (2 * es)) * B).tocsr()
         be = (problem.strain_rate @ problem.U_before) / (2 * es)
-        soc_rows = np.arange(4 * ng).reshape(ng, 4)
-        rows_t = sp.csr_matrix((-np.ones(ng), (soc_rows[:, 0], nf + np.arange(ng))), shape=(4 * ng, nvar))
+        soc_rows = np.arange(nk * ng).reshape(ng, nk)
+        rows_t = sp.csr_matrix((-np.ones(ng), (soc_rows[:, 0], nf + np.arange(ng))), shape=(nk * ng, nvar))
         e_rows = soc_rows[:, 1:].ravel()
         Be_full = sp.csr_matrix(
-            (Be.data, Be.indices, _expand_indptr(Be.indptr, e_rows, 4 * ng)), shape=(4 * ng, nf)
+            (Be.data, Be.indices, _expand_indptr(Be.indptr, e_rows, nk * ng)), shape=(nk * ng, nf)
         )
-        A_soc = (rows_t + sp.hstack([Be_full, sp.csr_matrix((4 * ng, nvar - nf))])).tocsc()
-        b_soc = np.zeros(4 * ng)
+        A_soc = (rows_t + sp.hstack([Be_full, sp.csr_matrix((nk * ng, nvar - nf))])).tocsc()
+        b_soc = np.zeros(nk * ng)
         b_soc[e_rows] = be
         blocks_A, blocks_b = [A_div, A_con, A_soc], [b_div, b_con, b_soc]
-        cones = [clarabel.NonnegativeConeT(m + nc)] + [clarabel.SecondOrderConeT(4)] * ng
+        cones = [clarabel.NonnegativeConeT(m + nc)] + [clarabel.SecondOrderConeT(nk)] * ng
         if self.power:
             # power cones (ŝ_g, 1, t̂_g): ŝ^(1/q) ≥ |t̂|
             pr = np.arange(3 * ng).reshape(ng, 3)
@@ -284,7 +286,7 @@ class VelocityStep:
     def _solution(self, U, z_div, z_con, z_soc, route, status) -> VelocitySolution:
         """Multipliers in physical units from the scaled duals."""
         p = self.problem
-        pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_areas)
+        pressure = self.Js * self.h * z_div / (self.V * p.mesh.cell_measures)
         reaction = (self.Js / self.V) * z_con
         stress = -self.Js * z_soc[:, 1:] / (2.0 * self.es * p.weights[:, None])
         return VelocitySolution(U, stress, pressure, reaction, route, status)
@@ -313,10 +315,11 @@ class VelocityStep:
                 f"{len(self.settings.clarabel.retries)} more cautious settings)"
             )
         p = self.problem
-        U = np.zeros(2 * p.n_nodes)
+        U = np.zeros(p.U_before.size)
         U[p.free_dofs] = self.V * x[: self.nf]
         m, nc = self.n_nonneg
-        z_soc = z[m + nc : m + nc + 4 * self.ng].reshape(self.ng, 4)
+        nk = self.cone_size
+        z_soc = z[m + nc : m + nc + nk * self.ng].reshape(self.ng, nk)
         status = IPMStatus.SOLVED if statuses[-1] == "Solved" else IPMStatus.ALMOST_SOLVED
         out = self._solution(U, z[:m], z[m : m + nc], z_soc, route or VelocityRoute.CLARABEL, status)
         out.clarabel_iterations = iterations
