@@ -3,7 +3,8 @@ reported total against its parts.
 
 One generic test per property, parametrized over the term list, on the distorted mesh of
 ``test_functional`` (non-parallelogram cells, a contact with ``lambda_n ≠ lambda_t`` and
-a struck face) with a random damage before and random fields: each term's ``U``- and
+a struck face) and on its prism (two layers of hexahedra, 3-D random fields), with a
+random damage before and random fields: each term's ``U``- and
 ``β``-derivatives against central finite differences of its value; its velocity-step
 quadratic part and damage-step Hessian against the value (exact for a quadratic); its
 cone form at ``t = t̃ = ||e||`` equal to the value, above it elsewhere, and scaled the way
@@ -56,10 +57,12 @@ import numpy as np
 import pytest
 
 from conftest import make
+from hex_cases import discretize3d, prism_scenario
 from test_functional import CELLS, NODES, SCENARIO
 from percussion.discrete import discretize
 from percussion.functional import TERM_NAMES, TERMS, Functional, objective, strain_rate_norm
 from percussion.mesh import from_arrays
+from percussion.mesh.prism import prism
 from percussion.post.energy import energy_balance
 from percussion.post.thermal import VOLUME_PARTS, heat
 from percussion.result import Result
@@ -73,18 +76,34 @@ Q = 1.3
 NAMES = [t.name for t in TERMS]
 
 
-def scenario(**material):
+def scenario_data(**material):
     data = {**SCENARIO, "material": {**SCENARIO["material"], **material}}
     data["obstacles"] = [{**data["obstacles"][0], "lambda_s": None, "lambda_n": 0.83, "lambda_t": 0.29}]
     data["obstacles"][0].pop("lambda_s")
-    return make(data)
+    return data
 
 
-@pytest.fixture(scope="module")
-def problem():
-    rng = np.random.default_rng(11)
-    beta_before = rng.uniform(0.5, 1.0, NODES.shape[0])
-    return discretize(scenario(), mesh=from_arrays(NODES, CELLS), beta_before=beta_before)
+def scenario(**material):
+    return make(scenario_data(**material))
+
+
+DEPTH, LAYERS = 7.3, 2  # the 3-D body: the prism of the 2-D one, two layers of hexahedra
+
+
+def make_problem(dim, **material):
+    """The distorted 2-D problem, or (``dim = 3``) that of its prism, with a random damage before."""
+    mesh = from_arrays(NODES, CELLS)
+    if dim == 3:
+        mesh = prism(mesh, DEPTH, LAYERS)
+    beta_before = np.random.default_rng(11).uniform(0.5, 1.0, mesh.n_nodes)
+    if dim == 3:
+        return discretize3d(prism_scenario(scenario_data(**material), DEPTH), mesh, beta_before=beta_before)
+    return discretize(scenario(**material), mesh=mesh, beta_before=beta_before)
+
+
+@pytest.fixture(scope="module", params=[2, 3], ids=["2-D", "3-D"])
+def problem(request):
+    return make_problem(request.param)
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +138,7 @@ def test_J_is_the_list_of_its_terms(J, problem, fields):
     assert [t.name for t in convex.terms] == [n for n in NAMES if n != "concave_dissipation"]
     assert convex.value(U, beta) == pytest.approx(J.value(U, beta) - values["concave_dissipation"], rel=1e-13)
     # λ = 0: no concave term at all (reported as 0)
-    flat = Functional.of(discretize(scenario(**{"lambda": 0.0}), mesh=from_arrays(NODES, CELLS)), Q)
+    flat = Functional.of(make_problem(problem.dim, **{"lambda": 0.0}), Q)
     assert not flat.has_concave and flat.values(U, beta)["concave_dissipation"] == 0.0
 
 
@@ -259,7 +278,7 @@ def test_the_stress_is_the_terms_and_the_projected_multiplier_at_rigid_points(J,
     U, beta = fields
     t = strain_rate_norm(problem, U)
     t_r = float(np.median(t))
-    guess = 1e3 * np.random.default_rng(12).standard_normal((problem.rule.n_points, 3))
+    guess = 1e3 * np.random.default_rng(12).standard_normal((problem.rule.n_points, problem.n_strain))
     e = problem.strain_rate_at(U)
     for F in (J, J.convex()):
         stress, rigid = F.stress(U, beta, guess, t_r)
@@ -316,7 +335,7 @@ def test_the_kkt_total_sees_each_of_its_parts(J, problem, fields):
     U, beta = fields
     rng = np.random.default_rng(8)
     ng, m, nc = problem.rule.n_points, problem.mesh.n_cells, problem.contact_nodes.size
-    stress = rng.standard_normal((ng, 3))
+    stress = rng.standard_normal((ng, problem.n_strain))
     pressure, reaction = rng.uniform(0, 1, m), rng.uniform(0, 1, nc)
     damage = DamageStep(J)
 
@@ -339,7 +358,7 @@ def test_the_kkt_total_sees_each_of_its_parts(J, problem, fields):
     # the momentum part as the other parts' complement: its value from the terms' forces
     smooth = J.force(U, beta, smooth_only=True)
     internal = problem.strain_rate.T @ (problem.weights[:, None] * J.stress(U, beta, stress, 0.0)[0]).ravel()
-    press = -(problem.mean_divergence.T @ (problem.mesh.cell_areas * pressure))
+    press = -(problem.mean_divergence.T @ (problem.mesh.cell_measures * pressure))
     react = problem.contact_operator.T @ reaction
     free = problem.free_dofs
     forces = [smooth, internal, press, react]
@@ -350,7 +369,7 @@ def test_the_kkt_total_sees_each_of_its_parts(J, problem, fields):
 def fake_result(problem, U, beta, rng):
     """A :class:`Result` at an arbitrary state (multipliers drawn at random)."""
     sc = scenario()
-    return Result(sc, problem, U, beta, Q, rng.standard_normal((problem.rule.n_points, 3)),
+    return Result(sc, problem, U, beta, Q, rng.standard_normal((problem.rule.n_points, problem.n_strain)),
                   rng.uniform(0, 1, problem.mesh.n_cells), rng.uniform(0, 1, problem.contact_nodes.size),
                   kkt={}, converged=False, iterations=0, conic_iterations=0, wall_time_s=0.0)
 
@@ -376,6 +395,8 @@ def test_the_energy_balance_is_the_sum_of_its_parts(J, problem, fields):
 
 
 def test_the_heat_is_the_sum_of_its_parts_and_of_the_terms(J, problem, fields):
+    if problem.dim == 3:  # until post.thermal is dimension-generic
+        pytest.skip("post.thermal assembles its node-cell weights for 4 Gauss points a cell only")
     U, beta = fields
     r = fake_result(problem, U, beta, np.random.default_rng(10))
     h = heat(r)

@@ -47,7 +47,7 @@ class SolveOutput:
     U: np.ndarray
     beta: np.ndarray
     q: float
-    stress: np.ndarray  # (n_points, 3) Σ_g
+    stress: np.ndarray  # (n_points, n_strain) Σ_g
     pressure: np.ndarray  # (m,) p >= 0
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0
     objective: float

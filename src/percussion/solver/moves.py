@@ -93,14 +93,18 @@ class MoveRecord:
 
 
 def rigidified(problem: DiscreteProblem, U: np.ndarray, pieces: list[Fragment]) -> np.ndarray:
-    """``U (2n,)`` with the nodes of every piece of ``pieces`` set to its rigid fit
-    ``v + ω e_z × (x − x_c)`` (clamped degrees of freedom kept at zero)."""
+    """``U (dim n,)`` with the nodes of every piece of ``pieces`` set to its rigid fit
+    ``v + ω e_z × (x − x_c)`` (3-D: ``v + ω × (x − x_c)``, ``ω`` a 3-vector; clamped degrees
+    of freedom kept at zero)."""
     mesh = problem.mesh
-    nodal = U.reshape(-1, 2).copy()
+    nodal = U.reshape(-1, problem.dim).copy()
     for piece in pieces:
         nodes = np.unique(mesh.cells[piece.cells].ravel())
         d = mesh.nodes[nodes] - piece.centroid
-        nodal[nodes] = piece.velocity[None, :] + piece.angular_velocity * np.column_stack([-d[:, 1], d[:, 0]])
+        if problem.dim == 3:
+            nodal[nodes] = piece.velocity[None, :] + np.cross(np.asarray(piece.angular_velocity, float)[None, :], d)
+        else:
+            nodal[nodes] = piece.velocity[None, :] + piece.angular_velocity * np.column_stack([-d[:, 1], d[:, 0]])
     out = nodal.ravel()
     out[problem.clamped_dofs] = 0.0
     return out
@@ -169,7 +173,7 @@ def polish(
     batch = max(1, int(batch))
     run = local_solves or serial_local_solves(problem, settings, progress)
     while len(records) < settings.moves:
-        pieces, _ = find_fragments(problem.mesh, best.beta, best.U.reshape(-1, 2), settings.move_threshold)
+        pieces, _ = find_fragments(problem.mesh, best.beta, best.U.reshape(-1, problem.dim), settings.move_threshold)
         trials = [
             (kind, group, floor)
             for kind, group in _candidates(pieces, settings.move_residual)

@@ -110,7 +110,7 @@ def run_in_processes(todo, problem, settings: SolverSettings, plan, handle: Hand
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
         ip = settings.interior_point
         preload_kernels(ip)  # once here, not once per worker
-        resolve(ip.factorization, 2 * problem.n_nodes, ip.pardiso_min_unknowns)  # MKL too, where it is used
+        resolve(ip.factorization, problem.U_before.size, ip.pardiso_min_unknowns)  # MKL too, where it is used
     events = ctx.Queue()
     procs = {
         name: ctx.Process(

@@ -173,7 +173,7 @@ class Coarse(Start):
         t0 = time.perf_counter()
         best, _, _ = solve_problem(coarse, replace(settings, starts=settings.coarse_starts, moves=0), workers=1)
         nodes = problem.mesh.nodes
-        U = interpolate(coarse.mesh, best.U.reshape(-1, 2), nodes).ravel()
+        U = interpolate(coarse.mesh, best.U.reshape(-1, problem.dim), nodes).ravel()
         U[problem.clamped_dofs] = 0.0
         beta = np.clip(interpolate(coarse.mesh, best.beta, nodes), 0.0, problem.beta_before)
         return replace(state, U=U, beta=beta, from_coarse=False, elapsed_s=time.perf_counter() - t0)
