@@ -23,10 +23,10 @@ def swept(segment, depth):
     return ((ax, ay, 0.0), (bx, by, 0.0), (bx, by, depth), (ax, ay, depth))
 
 
-def prism_scenario(data: dict, depth: float, **changes):
-    """The scenario of the prism of depth ``depth`` of the 2-D body of ``data`` (a scenario
-    dict, with ``make``'s ``changes``)."""
-    sc = make(data, **changes)
+def prism_scenario(data, depth: float, **changes):
+    """The scenario of the prism of depth ``depth`` of the 2-D body of ``data`` (a 2-D
+    scenario, or a scenario dict with ``make``'s ``changes``)."""
+    sc = make(data, **changes) if isinstance(data, dict) else data
     obstacles = tuple(
         Obstacle(None, (*o.normal, 0.0), o.lambda_s, o.gap, o.lambda_n, o.lambda_t, swept(o.segment, depth))
         for o in sc.obstacles
