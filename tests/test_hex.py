@@ -18,6 +18,8 @@
   the 2-D ones, and the strain-rate norms are the same at the Gauss points above each
   other. (The terms' derivatives against finite differences in 3-D: ``test_terms``, on the
   prism.)
+* The prism's numbering, and the solver end to end (Clarabel's velocity step) on a prism:
+  its ``J`` and ``U+`` are the 2-D ones carried up.
 
 Mutations checked (each made in a scratch copy of ``src/``, the named tests seen to fail):
 ``HEX8`` strain pairs ``(1, 2)`` ↔ ``(0, 2)``: test_strain_rate_*; ``HEX8`` shear factor
@@ -41,7 +43,7 @@ from test_functional import CELLS, NODES, SCENARIO, polygon_moments
 from percussion import functional as F
 from percussion import operators as op
 from percussion.discrete import discretize
-from percussion.mesh import HexMesh, box, from_arrays, rectangle
+from percussion.mesh import HexMesh, MeshError, box, from_arrays, rectangle
 from percussion.mesh.hex import HEX_CORNERS
 from percussion.mesh.prism import extrude_nodal, extrude_velocity, prism
 from percussion.scenario import ScenarioError
@@ -560,3 +562,38 @@ def test_plane_strain_every_energy_is_depth_times_the_2d_one(plane_pair):
         stored2 = np.broadcast_to(e2[name].stored, (m2,))
         stored3 = np.broadcast_to(e3[name].stored, (layers * m2,)).reshape(layers, m2).sum(axis=0)
         np.testing.assert_allclose(stored3, DEPTH * stored2, rtol=1e-11, atol=1e-12 * np.abs(stored2).max(), err_msg=name)
+
+
+# ------------------------------------------------------------------ prisms and a solve
+def test_prism_numbering_volumes_and_faces():
+    m2 = from_arrays(NODES, CELLS)
+    m3 = prism(m2, DEPTH, 3)
+    assert (m3.n_nodes, m3.n_cells) == (4 * m2.n_nodes, 3 * m2.n_cells)
+    np.testing.assert_array_equal(m3.nodes[2 * m2.n_nodes + 5], [*m2.nodes[5], 2 * DEPTH / 3])
+    np.testing.assert_array_equal(m3.cells[m2.n_cells + 1], np.concatenate([m2.cells[1], m2.cells[1] + m2.n_nodes])
+                                  + m2.n_nodes)
+    np.testing.assert_allclose(m3.cell_volumes, np.tile(m2.cell_areas, 3) * DEPTH / 3, rtol=1e-13)
+    n_edges = len(m2.boundary_facets)
+    assert len(m3.boundary_facets) == 3 * n_edges + 2 * m2.n_cells
+    for bad in ({"depth": 0.0}, {"depth": DEPTH, "layers": 0}, {"depth": DEPTH, "layers": 1.5}):
+        with pytest.raises(MeshError):
+            prism(m2, **bad)
+
+
+def test_a_prism_of_the_block_collides_as_the_block():
+    """The solver end to end (Clarabel's velocity step) on the prism of the conftest block
+    and on the block: ``J3 = depth J2`` and ``U3`` the 2-D ``U+`` carried up, to the
+    solver's tolerance."""
+    from conftest import BLOCK, make
+    from percussion.solver import solve_problem
+
+    sc2 = make({**BLOCK, "mesh": {"nx": 4, "ny": 2}})
+    m2 = rectangle(100.0, 50.0, 4, 2)
+    p2 = discretize(sc2, mesh=m2)
+    p3 = discretize3d(prism_scenario(sc2, 20.0), prism(m2, 20.0, 1))
+    settings = replace(sc2.solver, velocity_solver="clarabel")
+    best2, _, _ = solve_problem(p2, settings, workers=1)
+    best3, _, _ = solve_problem(p3, settings, workers=1)
+    assert best2.converged and best3.converged
+    assert best3.objective == pytest.approx(20.0 * best2.objective, rel=1e-8)
+    np.testing.assert_allclose(best3.U, extrude_velocity(best2.U, 1), atol=1e-6 * p2.velocity_scale())
