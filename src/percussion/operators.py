@@ -205,7 +205,7 @@ class GaussRule:
     points: np.ndarray
     cells: np.ndarray
     n_nodes: int
-    element: Element = QUAD4
+    element: Element
 
     @property
     def n_points(self) -> int:
