@@ -68,7 +68,7 @@ class VelocitySolution:
     residuals are the relative primal and dual residuals and gap of the solver's last
     iterate; ``note`` says why a fallback was taken."""
 
-    U: np.ndarray  # (2n,) velocity after
+    U: np.ndarray  # (dim n,) velocity after
     stress: np.ndarray  # (n_points, n_strain) Σ_g from the conic duals
     pressure: np.ndarray  # (m,) P0 pressure p >= 0
     contact_reaction: np.ndarray  # (n_c,) r_N >= 0 (nodal percussion)
