@@ -251,3 +251,77 @@ def test_auto_is_pardiso_at_any_size_in_3d():
     assert resolve("qdldl", 10, 10_000, 3) == "qdldl"
     qp = random_cone_qp(0)[0]
     assert ConeQPSolver(qp, InteriorPointSettings(pardiso_min_unknowns=10**9)).factorization == "pardiso"
+
+
+# ------------------------------------------------------------------ 3-D velocity steps of the solver
+
+
+@pytest.fixture(scope="module")
+def box_step():
+    """The velocity step of the box of ``tests/test_hex.py`` (4 × 2 × 3 hexahedra, damage
+    0.91, an obstacle face, a clamp of ``z``, a percussion face, a rigid motion before)."""
+    from test_hex import DIVISIONS, L3, box_scenario
+
+    from hex_cases import discretize3d
+    from percussion.solver.velocity import VelocityStep
+
+    p = discretize3d(box_scenario(damage=0.91), box(L3, DIVISIONS))
+    return p, VelocityStep(p, 1.01)
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "numba"])
+def test_a_3d_velocity_step_matches_clarabel(box_step, kernels):
+    """The velocity step of a 3-D problem, built by :class:`VelocityStep` (cones of 7,
+    24×24 cell blocks, 3×3 contact nodes, a clamped component): the structured interior
+    point and Clarabel reach the same objective and velocity, the constraints hold."""
+    from dataclasses import replace as with_changes
+
+    from conftest import drawn_damage_and_tangent
+    from percussion.scenario import SolverSettings
+    from percussion.solver.velocity import VelocityRoute, VelocityStep
+
+    p, step = box_step
+    step = VelocityStep(p, 1.01, with_changes(SolverSettings(), interior_point=InteriorPointSettings(kernels=kernels)))
+    beta, tangent = drawn_damage_and_tangent(p, 1e-4)
+    ours = step.solve_structured(beta, tangent)
+    ref = step.solve_clarabel(beta, tangent)
+    assert ours.route is VelocityRoute.INTERIOR_POINT and ours.ip_iterations > 0
+    assert ours.duals[0].shape == (p.rule.n_points, 7) and ours.stress.shape == (p.rule.n_points, 6)
+    a, b = step.point_costs(beta, tangent)
+    qp = step.qp
+
+    def f(U):
+        return objective(qp, U / step.V, a, b)
+
+    assert f(ours.U) == pytest.approx(f(ref.U), rel=1e-8, abs=1e-9)
+    V = p.velocity_scale()
+    np.testing.assert_allclose(ours.U, ref.U, atol=1e-4 * V)
+    assert np.all(ours.U[p.clamped_dofs] == 0.0)
+    assert (p.contact_operator @ ours.U).max(initial=0.0) <= 1e-8 * V
+    assert (p.mean_divergence @ (ours.U + p.U_before)).min() >= -1e-8 * V / p.mesh.h
+    assert ours.contact_reaction.sum() == pytest.approx(ref.contact_reaction.sum(), abs=1e-6 * p.material.rho * p.area * V)
+
+
+def test_a_prism_collides_as_its_block_with_the_interior_point():
+    """The whole solve with the structured interior point (the default velocity solver)
+    on the prism of the conftest block, one layer of depth 20, and on the block itself:
+    ``J3 = 20 J2`` and ``U3`` the 2-D ``U+`` carried up, to the solver's tolerance
+    (``tests/test_hex.py`` checks the same with Clarabel's velocity steps)."""
+    from conftest import BLOCK, make
+    from hex_cases import discretize3d, prism_scenario
+    from percussion.discrete import discretize
+    from percussion.mesh import rectangle
+    from percussion.mesh.prism import extrude_velocity, prism
+    from percussion.solver import solve_problem
+
+    sc2 = make({**BLOCK, "mesh": {"nx": 4, "ny": 2}})
+    m2 = rectangle(100.0, 50.0, 4, 2)
+    p2 = discretize(sc2, mesh=m2)
+    p3 = discretize3d(prism_scenario(sc2, 20.0), prism(m2, 20.0, 1))
+    best2, _, _ = solve_problem(p2, sc2.solver, workers=1)
+    best3, _, _ = solve_problem(p3, sc2.solver, workers=1)
+    assert best2.converged and best3.converged
+    routes = {rec["velocity_route"] for rec in best3.history}
+    assert routes == {"interior point"}
+    assert best3.objective == pytest.approx(20.0 * best2.objective, rel=1e-9)  # 6e-15 measured
+    np.testing.assert_allclose(best3.U, extrude_velocity(best2.U, 1), atol=1e-8 * p2.velocity_scale())

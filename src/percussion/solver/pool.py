@@ -109,8 +109,8 @@ def run_in_processes(todo, problem, settings: SolverSettings, plan, handle: Hand
     ctx = fork_context()
     if ctx.get_start_method() == "fork" and settings.velocity_solver != "clarabel":
         ip = settings.interior_point
-        preload_kernels(ip)  # once here, not once per worker
-        resolve(ip.factorization, problem.U_before.size, ip.pardiso_min_unknowns)  # MKL too, where it is used
+        preload_kernels(ip, 1 + problem.n_strain)  # once here, not once per worker (the cones' size)
+        resolve(ip.factorization, problem.U_before.size, ip.pardiso_min_unknowns, problem.dim)  # MKL too, where it is used
     events = ctx.Queue()
     procs = {
         name: ctx.Process(
