@@ -7,7 +7,9 @@ hexahedral box, random strain blocks, an SPD quadratic part assembled from rando
 blocks, cell and contact-node inequalities, clamped dofs) is solved by
 :class:`ConeQPSolver` with both kernel sets and by Clarabel given the same program as a
 general conic one (second-order cones, power cones for ``t^q``): same objective and
-``x``. The second-order-cone algebra holds its identities for size 7 (and 4).
+``x``. The second-order-cone algebra holds its identities for size 7 (and 4). On real
+3-D problems: the velocity step of a box (:class:`VelocityStep`) against Clarabel, and a
+prism of one layer solved end to end by the interior point, ``J`` = depth × the 2-D one.
 
 Mutations checked (each made, the test seen failing, the code restored):
 ``assemble_general`` dropping the rank-one row's weight (``WBt[j, r0 + n_s] = 0``) →
