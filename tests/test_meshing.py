@@ -131,7 +131,7 @@ BAD = [
     (changed(RING, "geometry", length=3.0), 'geometry.length = 3.0 is not used when geometry.kind = "annulus"'),
     (changed(BAR, "geometry", outer_radius=3.0), 'geometry.outer_radius = 3.0 is not used when geometry.kind = "rectangle"'),
     (changed(BAR, "geometry", kind="anulus"), "geometry.kind = \"anulus\" is not a known kind: kind must be "
-     "\"rectangle\", \"mesh\" or \"annulus\"; did you mean 'annulus'?"),
+     "\"rectangle\", \"mesh\", \"annulus\" or \"box\"; did you mean 'annulus'?"),
 ]
 
 

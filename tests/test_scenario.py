@@ -435,7 +435,7 @@ MALFORMED = [
         "unknown kind",
         'kind = "rectangle"',
         'kind = "anulus"',
-        'geometry.kind = "anulus" is not a known kind: kind must be "rectangle", "mesh" or "annulus"; did you mean \'annulus\'?',
+        'geometry.kind = "anulus" is not a known kind: kind must be "rectangle", "mesh", "annulus" or "box"; did you mean \'annulus\'?',
     ),
     case(
         "mesh kind without file",

@@ -9,13 +9,15 @@ and the default ``q_path`` cut off at the material's ``q``.
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .messages import _Context, _join, _leaf, _suggest, _type_name, show
+from .messages import _Context, _entries, _join, _leaf, _suggest, _type_name, show
 from .model import Before, Geometry, Material, MeshSpec, Scenario, Thermal
 from .settings import SolverSettings
+from .shapes import NORMAL_TOL, normal_angle, plane_normal
 from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _description, _string, _wrong_type
 
 __all__ = ["from_dict"]
@@ -88,6 +90,22 @@ def _check_geometry(ctx: _Context, geometry: Geometry, mesh: MeshSpec) -> None:
             raise ctx.error(p, f"{p} = {show(value(p))} is not used when geometry.kind = {kind}; remove it")
     if geometry.kind == "rectangle":
         _check_mesh_form(ctx, mesh)
+    if geometry.kind == "box":
+        _check_mesh_form(ctx, mesh, ("mesh.nx", "mesh.ny", "mesh.nz"), "box")
+    if geometry.kind == "annulus" and geometry.thickness is None and mesh.nz is not None:
+        raise ctx.error(
+            "mesh.nz",
+            f'mesh.nz = {show(mesh.nz)} is not used when geometry.kind = "annulus" has no geometry.thickness '
+            f"(a flat ring); remove it, or give the ring a thickness",
+        )
+    origin_dim = {"rectangle": 2, "box": 3}.get(geometry.kind)
+    if origin_dim is not None and len(geometry.origin) != origin_dim:
+        expected = "[x, y] (2 numbers)" if origin_dim == 2 else "[x, y, z] (3 numbers)"
+        raise ctx.error(
+            "geometry.origin",
+            f"geometry.origin = {show(list(geometry.origin))} has the wrong shape: expected {expected}, got "
+            f"{_entries(len(geometry.origin))} (the scenario is {origin_dim}-D: geometry.kind = {kind})",
+        )
     if geometry.kind == "annulus" and not geometry.inner_radius < geometry.outer_radius:
         raise ctx.error(
             "geometry.inner_radius",
@@ -96,11 +114,15 @@ def _check_geometry(ctx: _Context, geometry: Geometry, mesh: MeshSpec) -> None:
         )
 
 
-def _check_mesh_form(ctx: _Context, mesh: MeshSpec) -> None:
-    """A rectangle's mesh is given by exactly one of: ``size``, or both ``nx`` and ``ny``."""
-    forms = "give either mesh.size (the element size, mm) or mesh.nx and mesh.ny (cells along x and y)"
+def _check_mesh_form(ctx: _Context, mesh: MeshSpec, counts=("mesh.nx", "mesh.ny"), kind="rectangle") -> None:
+    """A rectangle's mesh is given by exactly one of: ``size``, or both ``nx`` and ``ny``;
+    a box's by ``size`` or all of ``nx``, ``ny``, ``nz``."""
+    if len(counts) == 2:
+        forms = "give either mesh.size (the element size, mm) or mesh.nx and mesh.ny (cells along x and y)"
+    else:
+        forms = "give either mesh.size (the element size, mm) or mesh.nx, mesh.ny and mesh.nz (cells along x, y and z)"
     if mesh.size is not None:
-        for p in ("mesh.nx", "mesh.ny"):
+        for p in counts:
             if getattr(mesh, _leaf(p)) is not None:
                 raise ctx.error(
                     "mesh.size",
@@ -108,9 +130,9 @@ def _check_mesh_form(ctx: _Context, mesh: MeshSpec) -> None:
                     f"{forms}, not both",
                 )
         return
-    for p in ("mesh.nx", "mesh.ny"):
+    for p in counts:
         if getattr(mesh, _leaf(p)) is None:
-            raise ctx.error(p, f'{p} is missing: a geometry.kind = "rectangle" needs a mesh: {forms}')
+            raise ctx.error(p, f'{p} is missing: a geometry.kind = "{kind}" needs a mesh: {forms}')
 
 
 def _check_contact_form(ctx: _Context, obstacles) -> None:
@@ -135,6 +157,142 @@ def _check_contact_form(ctx: _Context, obstacles) -> None:
                 f"{p}.{other} is missing: {p}.{split[0]} = {show(getattr(o, split[0]))} needs {other} as well "
                 f"({forms})",
             )
+
+
+_ITEMS = ("obstacles", "clamped", "percussions")
+_VECTOR_FORM = {2: "[x, y] (2 numbers)", 3: "[x, y, z] (3 numbers)"}
+
+
+def _geometry_says(geometry: Geometry) -> str:
+    """Why the geometry is 2-D or 3-D, for messages: ``geometry.kind = "box"``."""
+    kind = f"geometry.kind = {show(geometry.kind)}"
+    if geometry.kind == "annulus":
+        return kind + (" with a geometry.thickness" if geometry.thickness is not None else " without a thickness")
+    return kind
+
+
+def _check_dimension(ctx: _Context, geometry: Geometry, parts: dict) -> None:
+    """The 2-D and 3-D forms are not mixed: a 2-D scenario (rectangle, flat annulus) gives
+    each obstacle, clamp and percussion a ``segment``, 2-vectors (``normal``, ``impulse``,
+    ``before.velocity``), a scalar ``angular_velocity`` and clamp components among
+    ``x, y``; a 3-D one (box, thick annulus) a ``polygon``, 3-vectors and a 3-vector
+    ``angular_velocity``. For a mesh file the items decide (its cells are checked against
+    them by :func:`percussion.mesh.validate_against_mesh`). Fills the 3-D defaults of
+    ``before.velocity`` and ``angular_velocity`` (zero 3-vectors) in ``parts``."""
+    first: dict[int, str] = {}  # dimension -> the first item path that gives it
+    for name in _ITEMS:
+        for i, item in enumerate(parts[name]):
+            p = f"{name}[{i}]"
+            if item.segment is not None and item.polygon is not None:
+                raise ctx.error(
+                    f"{p}.polygon",
+                    f"{p}.segment and {p}.polygon are both given: give a segment (2-D) or a polygon (3-D), not both",
+                )
+            if item.segment is None and item.polygon is None:
+                raise ctx.error(
+                    f"{p}.segment",
+                    f"{p}.segment is missing: each [[{name}]] needs a segment = [[x0, y0], [x1, y1]] (2-D) or a "
+                    f"polygon = [[x, y, z], ...] (3-D, at least 3 vertices)",
+                )
+            first.setdefault(item.dim, p)
+    dim = geometry.dim
+    if dim is not None:
+        says = f"the scenario is {dim}-D: {_geometry_says(geometry)}"
+        for name in _ITEMS:
+            for i, item in enumerate(parts[name]):
+                if item.dim == dim:
+                    continue
+                p = f"{name}[{i}]"
+                if dim == 3:
+                    raise ctx.error(
+                        f"{p}.segment",
+                        f"{p}.segment = {show(item.segment)} is a 2-D segment, but {says}; give "
+                        f"{p}.polygon = [[x, y, z], ...] (a planar convex polygon, at least 3 vertices) instead",
+                    )
+                raise ctx.error(
+                    f"{p}.polygon",
+                    f"{p}.polygon = {show(item.polygon)} is a 3-D polygon, but {says}; give "
+                    f"{p}.segment = [[x0, y0], [x1, y1]] instead",
+                )
+    elif len(first) > 1:
+        raise ctx.error(
+            f"{first[3]}.polygon",
+            f"{first[2]} gives a segment (2-D) and {first[3]} a polygon (3-D): the obstacles, clamps and "
+            f"percussions of a scenario are all segments (2-D) or all polygons (3-D)",
+        )
+    elif first:
+        dim = next(iter(first))
+        says = f"the scenario is {dim}-D: {first[dim]} gives a {'polygon' if dim == 3 else 'segment'}"
+    for name, key in (("obstacles", "normal"), ("percussions", "impulse")):
+        for i, item in enumerate(parts[name]):
+            value = getattr(item, key)
+            if len(value) != item.dim:
+                p = f"{name}[{i}].{key}"
+                form = "segment" if item.dim == 2 else "polygon"
+                raise ctx.error(
+                    p,
+                    f"{p} = {show(list(value))} has the wrong shape: expected {_VECTOR_FORM[item.dim]}, got "
+                    f"{_entries(len(value))} (it goes with {name}[{i}].{form}, a {item.dim}-D {form})",
+                )
+    for i, o in enumerate(parts["obstacles"]):
+        if o.polygon is None:
+            continue
+        angle = normal_angle(o.normal, o.polygon)
+        if angle > NORMAL_TOL:
+            n = plane_normal(o.polygon)
+            p = f"obstacles[{i}]"
+            raise ctx.error(
+                f"{p}.normal",
+                f"{p}.normal = {show(list(o.normal))} is not normal to {p}.polygon: it is {math.degrees(angle):.3g} "
+                f"degrees off the polygon's normal ±{show([float(f'{c:.6g}') + 0.0 for c in n])} (allowed: "
+                f"{NORMAL_TOL:g} rad); the normal must be perpendicular to the obstacle's face",
+            )
+    for i, c in enumerate(parts["clamped"]):
+        if c.components is not None and c.dim == 2 and "z" in c.components:
+            p = f"clamped[{i}].components"
+            raise ctx.error(
+                p,
+                f'{p} = {show(list(c.components))} names "z", but clamped[{i}] gives a segment (2-D): the '
+                f'components of a 2-D scenario are "x" and "y"',
+            )
+    before = parts["before"]
+    if dim is None:  # a mesh file without obstacles, clamps or percussions: the velocity decides
+        v = before.get("velocity")
+        dim = None if v is None else len(v)
+        says = "before.velocity" if dim is None else f"the scenario is {dim}-D: before.velocity has {dim} components"
+        if dim is None:
+            return
+    _check_velocity_dimension(ctx, before, dim, says)
+    if dim == 3:
+        before.setdefault("velocity", (0.0, 0.0, 0.0))
+        before.setdefault("angular_velocity", (0.0, 0.0, 0.0))
+
+
+def _check_velocity_dimension(ctx: _Context, before: dict, dim: int, says: str) -> None:
+    """``before.velocity`` has ``dim`` components; ``before.angular_velocity`` is a number
+    (2-D) or a 3-vector (3-D). ``says``: why the scenario is ``dim``-D."""
+    v = before.get("velocity")
+    if v is not None and len(v) != dim:
+        raise ctx.error(
+            "before.velocity",
+            f"before.velocity = {show(list(v))} has the wrong shape: expected {_VECTOR_FORM[dim]}, got "
+            f"{_entries(len(v))} ({says})",
+        )
+    w = before.get("angular_velocity")
+    if w is None:
+        return
+    if dim == 2 and isinstance(w, tuple):
+        raise ctx.error(
+            "before.angular_velocity",
+            f"before.angular_velocity = {show(list(w))} has the wrong type: expected a number (rad/s, "
+            f"counter-clockwise about the centroid), got an array ({says})",
+        )
+    if dim == 3 and not isinstance(w, tuple):
+        raise ctx.error(
+            "before.angular_velocity",
+            f"before.angular_velocity = {show(w)} has the wrong type: expected [wx, wy, wz] (3 numbers, rad/s), "
+            f"got a number ({says}); e.g. [0.0, 0.0, {show(w)}] turns about z",
+        )
 
 
 def _default_q_path(q: float) -> tuple[float, ...]:
@@ -172,10 +330,13 @@ def _from_dict(data: Any, ctx: _Context, base_dir: Path | None) -> Scenario:
     name = _string(ctx, "name", data["name"])
     description = _description(ctx, "description", data["description"]) if "description" in data else None
     parts = {key: _read_section(ctx, key, data) for key in _SECTIONS}
+    if parts["geometry"].get("kind") == "box":
+        parts["geometry"].setdefault("origin", (0.0, 0.0, 0.0))
     geometry, mesh = Geometry(**parts["geometry"]), MeshSpec(**parts["mesh"])
     _check_geometry(ctx, geometry, mesh)
     material = Material(**parts["material"])
     _check_contact_form(ctx, parts["obstacles"])
+    _check_dimension(ctx, geometry, parts)
     if "from_result" in parts["before"] and "damage" in parts["before"]:
         raise ctx.error(
             "before.damage",

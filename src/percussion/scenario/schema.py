@@ -27,10 +27,12 @@ from .model import (
     MeshSpec,
     Obstacle,
     Percussion,
+    Polygon,
     ScenarioError,
     Segment,
     Thermal,
 )
+from .shapes import polygon_defect
 from .settings import FACTORIZATIONS, KERNELS, STARTS, VELOCITY_SOLVERS, ClarabelSettings, DamageSettings, InteriorPointSettings, SolverSettings
 
 
@@ -88,14 +90,100 @@ def _point(ctx: _Context, path: str, value: Any) -> tuple[float, float]:
     return _float(ctx, f"{path}[0]", value[0]), _float(ctx, f"{path}[1]", value[1])
 
 
-def _unit_vector(ctx: _Context, path: str, value: Any) -> tuple[float, float]:
-    x, y = _point(ctx, path, value)
-    norm = math.hypot(x, y)
+def _vector(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
+    """A vector of 2 (2-D) or 3 (3-D) numbers; which of the two the scenario needs is
+    checked with its dimension (:func:`~.checks._check_dimension`)."""
+    expected = "[x, y] (2 numbers, 2-D) or [x, y, z] (3 numbers, 3-D)"
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, expected)
+    if len(value) not in (2, 3):
+        raise _wrong_shape(ctx, path, value, expected)
+    return tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+
+
+def _vector_3(ctx: _Context, path: str, value: Any) -> tuple[float, float, float]:
+    expected = "[x, y, z] (3 numbers)"
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, expected)
+    if len(value) != 3:
+        raise _wrong_shape(ctx, path, value, expected)
+    return tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+
+
+def _unit_vector(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
+    v = _vector(ctx, path, value)
+    norm = math.sqrt(math.fsum(x * x for x in v))
     if norm == 0.0:
         raise ctx.error(path, f"{path} = {show(value)} is the zero vector: {_leaf(path)} must be nonzero")
     if abs(norm - 1.0) <= 4 * np.finfo(float).eps:  # already unit: keep it, so that loading is idempotent
-        return x, y
-    return x / norm, y / norm
+        return v
+    return tuple(x / norm for x in v)
+
+
+def _angular_velocity(ctx: _Context, path: str, value: Any) -> float | tuple[float, float, float]:
+    """A number (2-D: rad/s about e_z) or 3 numbers (3-D: the vector ω)."""
+    if isinstance(value, (list, tuple)):
+        return _vector_3(ctx, path, value)
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        raise _wrong_type(ctx, path, value, "a number (2-D) or [wx, wy, wz] (3 numbers, 3-D)")
+    return _float(ctx, path, value)
+
+
+def _box_size(ctx: _Context, path: str, value: Any) -> tuple[float, float, float]:
+    expected = "[Lx, Ly, Lz] (3 numbers, mm)"
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, expected)
+    if len(value) != 3:
+        raise _wrong_shape(ctx, path, value, expected)
+    size = tuple(_float(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+    for i, side in enumerate(size):
+        if not side > 0:
+            raise ctx.error(
+                path, f"{path} = {show(value)} is out of range: every side of the box must be > 0 "
+                      f"({_leaf(path)}[{i}] = {show(side)})"
+            )
+    return size
+
+
+def _polygon(ctx: _Context, path: str, value: Any) -> Polygon:
+    """A planar convex polygon: at least 3 distinct vertices ``[x, y, z]`` in order
+    (:func:`~.shapes.polygon_defect` says what is wrong with one that is not)."""
+    expected = "[[x, y, z], ...] (at least 3 vertices)"
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(ctx, path, value, expected)
+    if len(value) < 3:
+        raise ctx.error(
+            path, f"{path} = {show(value)} has too few vertices: a polygon needs at least 3, got {_entries(len(value))}"
+        )
+    vertices = tuple(_vector_3(ctx, f"{path}[{i}]", p) for i, p in enumerate(value))
+    defect = polygon_defect(vertices)
+    if defect is not None:
+        raise ctx.error(path, f"{path} = {show(value)} {defect}")
+    return vertices
+
+
+_AXES = ("x", "y", "z")
+
+
+def _components(ctx: _Context, path: str, value: Any) -> tuple[str, ...]:
+    """Names of the velocity components a clamp fixes: a non-empty array of distinct names
+    among ``"x", "y", "z"`` (``"z"`` only in 3-D: :func:`~.checks._check_dimension`)."""
+    expected = 'a non-empty array of component names ("x", "y", "z")'
+    if not isinstance(value, (list, tuple)) or not value:
+        raise _wrong_type(ctx, path, value, expected) if not isinstance(value, (list, tuple)) else ctx.error(
+            path, f"{path} = [] is empty: name the components the clamp fixes, e.g. [\"z\"], or leave "
+                  f"{_leaf(path)} out to fix every component"
+        )
+    names = tuple(_string(ctx, f"{path}[{i}]", x) for i, x in enumerate(value))
+    for i, name in enumerate(names):
+        if name not in _AXES:
+            raise ctx.error(
+                f"{path}[{i}]",
+                f'{path}[{i}] = {show(name)} is not a component name: they are "x", "y" and (3-D) "z"',
+            )
+        if name in names[:i]:
+            raise ctx.error(path, f"{path} = {show(value)} repeats {show(name)}: name each component once")
+    return names
 
 
 def _segment(ctx: _Context, path: str, value: Any) -> Segment:
@@ -219,11 +307,13 @@ _SECTIONS: dict[str, _Section] = {
             "kind": _Key(_string),
             "length": _Key(_float, rule=_POSITIVE),
             "height": _Key(_float, rule=_POSITIVE),
-            "origin": _Key(_point),
+            "origin": _Key(_vector),
             "file": _Key(_string),
             "center": _Key(_point),
             "inner_radius": _Key(_float, rule=_POSITIVE),
             "outer_radius": _Key(_float, rule=_POSITIVE),
+            "size": _Key(_box_size),
+            "thickness": _Key(_float, rule=_POSITIVE),
         },
         required=True,
     ),
@@ -232,6 +322,7 @@ _SECTIONS: dict[str, _Section] = {
         {
             "nx": _Key(_int, rule=_AT_LEAST_ONE),
             "ny": _Key(_int, rule=_AT_LEAST_ONE),
+            "nz": _Key(_int, rule=_AT_LEAST_ONE),
             "size": _Key(_float, rule=_POSITIVE),
         },
     ),
@@ -252,7 +343,8 @@ _SECTIONS: dict[str, _Section] = {
     "obstacles": _Section(
         Obstacle,
         {
-            "segment": _Key(_segment, True),
+            "segment": _Key(_segment),
+            "polygon": _Key(_polygon),
             "normal": _Key(_unit_vector, True),
             "lambda_s": _Key(_float, rule=_NON_NEGATIVE),
             "lambda_n": _Key(_float, rule=_NON_NEGATIVE),
@@ -261,15 +353,19 @@ _SECTIONS: dict[str, _Section] = {
         },
         array=True,
     ),
-    "clamped": _Section(Clamp, {"segment": _Key(_segment, True)}, array=True),
+    "clamped": _Section(
+        Clamp, {"segment": _Key(_segment), "polygon": _Key(_polygon), "components": _Key(_components)}, array=True
+    ),
     "percussions": _Section(
-        Percussion, {"segment": _Key(_segment, True), "impulse": _Key(_point, True)}, array=True
+        Percussion,
+        {"segment": _Key(_segment), "polygon": _Key(_polygon), "impulse": _Key(_vector, True)},
+        array=True,
     ),
     "before": _Section(
         Before,
         {
-            "velocity": _Key(_point),
-            "angular_velocity": _Key(_float),
+            "velocity": _Key(_vector),
+            "angular_velocity": _Key(_angular_velocity),
             "damage": _Key(_float, rule=_CLOSED_UNIT),
             "from": _Key(_string, attr="from_result"),
             "from_velocity": _Key(_bool),
@@ -374,12 +470,13 @@ def _description(ctx: _Context, path: str, value: Any) -> str:
         raise ctx.error(path, f"{path} = {show(value)} has a line break: the description is one line "
                               f"(put more in a # comment)")
     return text.strip()
-_KINDS = ("rectangle", "mesh", "annulus")
-# the keys each geometry kind requires (a rectangle also needs a mesh form, see _check_mesh_form)
+_KINDS = ("rectangle", "mesh", "annulus", "box")
+# the keys each geometry kind requires (a rectangle and a box also need a mesh form, see _check_mesh_form)
 _REQUIRED = {
     "rectangle": ("geometry.length", "geometry.height"),
     "mesh": ("geometry.file",),
     "annulus": ("geometry.center", "geometry.inner_radius", "geometry.outer_radius", "mesh.size"),
+    "box": ("geometry.size",),
 }
 # the kinds that use each kind-specific key (any other kind refuses it)
 _USED_BY = {
@@ -389,8 +486,11 @@ _USED_BY = {
     "geometry.center": ("annulus",),
     "geometry.inner_radius": ("annulus",),
     "geometry.outer_radius": ("annulus",),
-    "mesh.nx": ("rectangle",),
-    "mesh.ny": ("rectangle",),
-    "mesh.size": ("rectangle", "annulus"),
+    "geometry.size": ("box",),
+    "geometry.thickness": ("annulus",),
+    "mesh.nx": ("rectangle", "box"),
+    "mesh.ny": ("rectangle", "box"),
+    "mesh.nz": ("box", "annulus"),  # an annulus only with a thickness (_check_geometry)
+    "mesh.size": ("rectangle", "annulus", "box"),
 }
 
