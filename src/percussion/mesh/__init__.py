@@ -1,8 +1,10 @@
 """Meshes (stage 2 of the data flow: scenario -> **mesh** -> operators).
 
 One module per job: :mod:`.quad` (the checked quadrilateral mesh :class:`QuadMesh`,
-structured rectangles, mesh files), :mod:`.triangles` (the triangles of a mesh file split
-into quadrilaterals), :mod:`.gmsh` (the annulus meshed with gmsh),
+structured rectangles, 2-D mesh files), :mod:`.hex` (the checked hexahedral mesh
+:class:`HexMesh`, structured boxes), :mod:`.files` (a mesh file, 2-D or 3-D by its
+cells), :mod:`.triangles` (the triangles of a mesh file split into quadrilaterals),
+:mod:`.gmsh` (the annulus meshed with gmsh, flat or thick),
 :mod:`.build` (a scenario's mesh and its rigid velocity before at the nodes) and
 :mod:`.boundary` (the boundary nodes that the scenario's obstacles, clamps and
 percussions touch, and the check that they touch the body at all).
@@ -10,9 +12,10 @@ percussions touch, and the check that they touch the body at all).
 
 from .boundary import contact_nodes, nodes_on_segment, validate_against_mesh
 from .build import build_mesh, coarser, velocity_before
-from .gmsh import annulus, annulus_divisions
+from .files import read
+from .gmsh import annulus, annulus_divisions, thick_annulus
 from .hex import HexMesh, box
-from .quad import MeshError, QuadMesh, from_arrays, read, rectangle
+from .quad import MeshError, QuadMesh, from_arrays, rectangle
 
 __all__ = [
     "MeshError",
@@ -24,6 +27,7 @@ __all__ = [
     "read",
     "annulus",
     "annulus_divisions",
+    "thick_annulus",
     "build_mesh",
     "coarser",
     "velocity_before",

@@ -4,6 +4,7 @@ Holds :func:`nodes_on_segment` (boundary nodes on a clamp's or a percussion's se
 :func:`nodes_on_polygon` (the same on a 3-D scenario's planar polygon), :func:`nodes_on`
 (whichever the item has), :func:`contact_nodes` (boundary nodes facing an obstacle,
 within its gap) and
+:func:`check_dimension` (the scenario's 2-D or 3-D forms match the mesh's) and
 :func:`validate_against_mesh` (every obstacle touches the body from the right side,
 every clamp and percussion covers a boundary facet), with their tolerances.
 """
@@ -16,7 +17,8 @@ from ..scenario.messages import show
 from ..scenario.model import Obstacle, Polygon, Scenario, ScenarioError, Segment
 from .quad import QuadMesh
 
-__all__ = ["nodes_on_segment", "nodes_on_polygon", "nodes_on", "polygon_normal", "contact_nodes", "validate_against_mesh"]
+__all__ = ["nodes_on_segment", "nodes_on_polygon", "nodes_on", "polygon_normal", "contact_nodes", "check_dimension",
+           "validate_against_mesh"]
 
 _TAU = 1e-9  # slack on the projection parameter along an obstacle segment
 
@@ -103,37 +105,113 @@ def contact_nodes(mesh, obstacle: Obstacle) -> np.ndarray:
     return nodes[keep]
 
 
-def _inward_normal_sum(mesh: QuadMesh, nodes: np.ndarray) -> np.ndarray:
-    """Sum of the inward normals (scaled by length) of the boundary facets at ``nodes``."""
+def _distance_to_polygon(points: np.ndarray, polygon: Polygon) -> np.ndarray:
+    """Distances of ``points (k, 3)`` to the convex planar polygon (its face, edges and vertices)."""
+    p = np.asarray(polygon, dtype=float)
+    n = polygon_normal(polygon)
+    height = (points - p[0]) @ n
+    inside = _inside_polygon(points, polygon, 0.0)
+    edges = [_distance_to_segment(points, (p[i], p[(i + 1) % len(p)])) for i in range(len(p))]
+    return np.where(inside, np.abs(height), np.min(edges, axis=0))
+
+
+def _inward_normal_sum(mesh, nodes: np.ndarray) -> np.ndarray:
+    """Sum of the inward normals (scaled by length in 2-D, by area in 3-D) of the boundary
+    facets at ``nodes``."""
     facets = mesh.boundary_facets[np.isin(mesh.boundary_facets, nodes).any(axis=1)]
+    if mesh.dim == 3:  # a face (a, b, c, d) counter-clockwise from outside: area vector ½ (c − a) × (d − b)
+        x = mesh.nodes[facets]
+        return -0.5 * np.cross(x[:, 2] - x[:, 0], x[:, 3] - x[:, 1]).sum(axis=0)
     t = mesh.nodes[facets[:, 1]] - mesh.nodes[facets[:, 0]]
     return np.column_stack([-t[:, 1], t[:, 0]]).sum(axis=0)  # the body is on the left of each facet
 
 
-def validate_against_mesh(scenario: Scenario, mesh: QuadMesh) -> None:
+def _mesh_says(scenario: Scenario, mesh) -> str:
+    """What the mesh is, for messages: ``the mesh of geometry.file = "body.vtu" is 3-D (hexahedra)``."""
+    cells = "hexahedra" if mesh.dim == 3 else "quadrilaterals"
+    g = scenario.geometry
+    where = f"the mesh of geometry.file = {show(g.file)}" if g.kind == "mesh" and g.file is not None else "the mesh"
+    return f"{where} is {mesh.dim}-D ({cells})"
+
+
+def check_dimension(scenario: Scenario, mesh) -> None:
+    """The scenario's 2-D or 3-D forms match the mesh's dimension: a ``segment`` on every
+    obstacle, clamp and percussion of a 2-D mesh and a ``polygon`` on those of a 3-D one,
+    ``before.velocity`` of ``mesh.dim`` components and ``before.angular_velocity`` a number
+    (2-D) or a 3-vector (3-D). For a mesh file only the mesh says its dimension, so this
+    is where its scenario meets it (:func:`validate_against_mesh` calls it first; the
+    scenario checks match a box, a rectangle or an annulus already)."""
+    src, dim = scenario.source, mesh.dim
+    says = _mesh_says(scenario, mesh)
+    for name in ("obstacles", "clamped", "percussions"):
+        for i, item in enumerate(getattr(scenario, name)):
+            if item.dim == dim:
+                continue
+            p = f"{name}[{i}]"
+            if dim == 3:
+                raise ScenarioError(
+                    f"{src}: {p}.segment = {show(item.segment)} is a 2-D segment, but {says}; give "
+                    f"{p}.polygon = [[x, y, z], ...] (a planar convex polygon, at least 3 vertices) instead"
+                )
+            raise ScenarioError(
+                f"{src}: {p}.polygon = {show(item.polygon)} is a 3-D polygon, but {says}; give "
+                f"{p}.segment = [[x0, y0], [x1, y1]] instead"
+            )
+    b = scenario.before
+    if len(b.velocity) != dim:
+        expected = "[x, y] (2 numbers)" if dim == 2 else "[x, y, z] (3 numbers)"
+        raise ScenarioError(
+            f"{src}: before.velocity = {show(list(b.velocity))} has the wrong shape: expected {expected}, got "
+            f"{len(b.velocity)} entries ({says})"
+        )
+    vector = isinstance(b.angular_velocity, (tuple, list))
+    if dim == 2 and vector:
+        raise ScenarioError(
+            f"{src}: before.angular_velocity = {show(list(b.angular_velocity))} has the wrong type: expected a "
+            f"number (rad/s, counter-clockwise about the centroid), got an array ({says})"
+        )
+    if dim == 3 and not vector:
+        raise ScenarioError(
+            f"{src}: before.angular_velocity = {show(b.angular_velocity)} has the wrong type: expected "
+            f"[wx, wy, wz] (3 numbers, rad/s), got a number ({says}); e.g. [0.0, 0.0, {show(b.angular_velocity)}] "
+            f"turns about z"
+        )
+
+
+def validate_against_mesh(scenario: Scenario, mesh) -> None:
     """Check the obstacles, clamps and percussions against the boundary of ``mesh``.
 
-    Raises :class:`ScenarioError` when nothing stops or strikes the body, when an obstacle
-    touches no boundary node or its normal points away from the body, or when a clamp or
-    percussion segment covers no boundary facet.
+    Raises :class:`ScenarioError` when the scenario's 2-D or 3-D forms do not match the
+    mesh (:func:`check_dimension`), when nothing stops or strikes the body, when an
+    obstacle touches no boundary node (the message says how far the nearest one is) or
+    its normal points away from the body (judged by the outward normals of the boundary
+    facets at its closest touching nodes), or when a clamp or percussion segment (2-D) or
+    polygon (3-D) covers no boundary facet (an edge, or a face).
     """
     src = scenario.source
     if not (scenario.obstacles or scenario.clamped or scenario.percussions):
         raise ScenarioError(
             f"{src}: nothing stops or strikes the body: add an [[obstacles]], [[clamped]] or [[percussions]] entry"
         )
+    check_dimension(scenario, mesh)
     tol = _default_tol(mesh)
     boundary = mesh.nodes[mesh.boundary_nodes]
     for i, obstacle in enumerate(scenario.obstacles):
         touching = contact_nodes(mesh, obstacle)
+        flat = obstacle.polygon is not None
+        face = (f"polygon {show(obstacle.polygon)}" if flat else f"segment {show(obstacle.segment)}")
         if touching.size == 0:
-            nearest = float(_distance_to_segment(boundary, obstacle.segment).min())
+            if flat:
+                nearest = float(_distance_to_polygon(boundary, obstacle.polygon).min())
+            else:
+                nearest = float(_distance_to_segment(boundary, obstacle.segment).min())
             raise ScenarioError(
-                f"{src}: obstacles[{i}] (segment {show(obstacle.segment)}, "
+                f"{src}: obstacles[{i}] ({face}, "
                 f"normal {show(list(obstacle.normal))}, gap {show(obstacle.gap)}) touches no boundary node "
                 f"of the body; increase its gap or move it (the nearest boundary node is {nearest:.6g} mm away)"
             )
-        d = (mesh.nodes[touching] - obstacle.segment[0]) @ np.asarray(obstacle.normal)
+        start = obstacle.polygon[0] if flat else obstacle.segment[0]
+        d = (mesh.nodes[touching] - np.asarray(start, dtype=float)) @ np.asarray(obstacle.normal)
         closest = touching[d <= d.min() + tol]
         if _inward_normal_sum(mesh, closest) @ np.asarray(obstacle.normal) <= 0:
             flipped = [0.0 - c for c in obstacle.normal]
@@ -144,9 +222,16 @@ def validate_against_mesh(scenario: Scenario, mesh: QuadMesh) -> None:
     facets = mesh.boundary_facets
     for name, items in (("clamped", scenario.clamped), ("percussions", scenario.percussions)):
         for i, item in enumerate(items):
-            on = nodes_on_segment(mesh, item.segment)
-            if not np.isin(facets, on).all(axis=1).any():
+            on = nodes_on(mesh, item)
+            if np.isin(facets, on).all(axis=1).any():
+                continue
+            if item.polygon is not None:
                 raise ScenarioError(
-                    f"{src}: {name}[{i}] (segment {show(item.segment)}) covers no boundary facet of "
-                    f"the body: it must run along the boundary over at least one element edge"
+                    f"{src}: {name}[{i}] (polygon {show(item.polygon)}) covers no boundary face of the body: it "
+                    f"must lie on the boundary and cover at least one element face ({on.size} boundary node(s) "
+                    f"on it)"
                 )
+            raise ScenarioError(
+                f"{src}: {name}[{i}] (segment {show(item.segment)}) covers no boundary facet of "
+                f"the body: it must run along the boundary over at least one element edge"
+            )

@@ -1,6 +1,8 @@
 """Meshes made with gmsh: one job, to mesh the annulus (ring) of a scenario.
 
-Holds :func:`annulus` and :func:`annulus_divisions`.
+Holds :func:`annulus` and :func:`annulus_divisions` (the flat ring, quadrilaterals) and
+:func:`thick_annulus` with :func:`ring_layers` (the thick ring, hexahedra: the flat
+ring's quadrilaterals extruded through the thickness).
 
 :func:`annulus` meshes a ring with the gmsh Python API (the ``gmsh`` package), headless
 (no configuration files read, nothing printed) and deterministically: the ring is cut
@@ -17,11 +19,13 @@ import threading
 
 import numpy as np
 
+from .hex import HEX_MIRROR, HexMesh, corner_jacobians
 from .quad import MeshError, QuadMesh
 
-__all__ = ["annulus", "annulus_divisions"]
+__all__ = ["annulus", "annulus_divisions", "thick_annulus", "ring_layers"]
 
 _GMSH_QUAD = 3  # gmsh element type of the 4-node quadrangle
+_GMSH_HEXAHEDRON = 5  # gmsh element type of the 8-node hexahedron (its corners in VTK's order)
 _LOCK = threading.Lock()  # the gmsh API is one global state: one mesh at a time
 
 
@@ -39,6 +43,61 @@ def annulus_divisions(inner_radius: float, outer_radius: float, size: float) -> 
     return n_radial, n_around
 
 
+def _ring_surfaces(geo, cx: float, cy: float, inner_radius: float, outer_radius: float):
+    """The four quarter rings of the annulus as gmsh ``geo`` plane surfaces, with their
+    inner and outer arcs and their radial lines."""
+    centre = geo.addPoint(cx, cy, 0.0)
+    angles = [0.5 * math.pi * k for k in range(4)]
+    inner = [geo.addPoint(cx + inner_radius * math.cos(a), cy + inner_radius * math.sin(a), 0.0) for a in angles]
+    outer = [geo.addPoint(cx + outer_radius * math.cos(a), cy + outer_radius * math.sin(a), 0.0) for a in angles]
+    inner_arcs = [geo.addCircleArc(inner[k], centre, inner[(k + 1) % 4]) for k in range(4)]
+    outer_arcs = [geo.addCircleArc(outer[k], centre, outer[(k + 1) % 4]) for k in range(4)]
+    radials = [geo.addLine(inner[k], outer[k]) for k in range(4)]
+    surfaces = []
+    for k in range(4):
+        # counter-clockwise: out along radial k, along the outer arc, back in, back along the inner arc
+        loop = geo.addCurveLoop([radials[k], outer_arcs[k], -radials[(k + 1) % 4], -inner_arcs[k]])
+        surfaces.append(geo.addPlaneSurface([loop]))
+    return surfaces, inner_arcs + outer_arcs, radials
+
+
+def _structure(mesh, surfaces, arcs, radials, n_radial: int, n_around: int) -> None:
+    """Transfinite (structured) quarter rings recombined into quadrilaterals."""
+    for arc in arcs:
+        mesh.setTransfiniteCurve(arc, n_around // 4 + 1)
+    for line in radials:
+        mesh.setTransfiniteCurve(line, n_radial + 1)
+    for s in surfaces:
+        mesh.setTransfiniteSurface(s)
+        mesh.setRecombine(2, s)
+
+
+def _start(gmsh, name: str) -> None:
+    gmsh.initialize(readConfigFiles=False, interruptible=False)
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.option.setNumber("General.Verbosity", 0)
+    gmsh.model.add(name)
+
+
+def _used_nodes(tags, coords, element_nodes, corners: int):
+    """``(points (k, 3), cells (m, corners))`` of the elements, the nodes no element uses
+    (the circles' centre) dropped, renumbered in gmsh's order."""
+    position = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
+    position[tags.astype(np.int64)] = np.arange(tags.size)
+    cells = position[np.asarray(element_nodes, dtype=np.int64)].reshape(-1, corners)
+    used, cells = np.unique(cells, return_inverse=True)
+    return coords.reshape(-1, 3)[used], cells.reshape(-1, corners)
+
+
+def _onto_circles(xy: np.ndarray, cx: float, cy: float, inner_radius: float, outer_radius: float) -> None:
+    """Put the nodes of the two circles exactly on them (gmsh places them to ~1e-16 relative)."""
+    d = xy - (cx, cy)
+    radius = np.hypot(d[:, 0], d[:, 1])
+    for r in (inner_radius, outer_radius):
+        on = np.abs(radius - r) <= 1e-9 * outer_radius
+        xy[on] = (cx, cy) + d[on] * (r / radius[on])[:, None]
+
+
 def annulus(center, inner_radius: float, outer_radius: float, size: float) -> QuadMesh:
     """Quadrilateral mesh of the ring ``inner_radius <= |x − center| <= outer_radius``.
 
@@ -54,33 +113,13 @@ def annulus(center, inner_radius: float, outer_radius: float, size: float) -> Qu
     import gmsh  # imported here: only the annulus needs it
 
     with _LOCK:
-        gmsh.initialize(readConfigFiles=False, interruptible=False)
+        _start(gmsh, "annulus")
         try:
-            gmsh.option.setNumber("General.Terminal", 0)
-            gmsh.option.setNumber("General.Verbosity", 0)
-            gmsh.model.add("annulus")
             geo = gmsh.model.geo
-            centre = geo.addPoint(cx, cy, 0.0)
-            angles = [0.5 * math.pi * k for k in range(4)]
-            inner = [geo.addPoint(cx + inner_radius * math.cos(a), cy + inner_radius * math.sin(a), 0.0) for a in angles]
-            outer = [geo.addPoint(cx + outer_radius * math.cos(a), cy + outer_radius * math.sin(a), 0.0) for a in angles]
-            inner_arcs = [geo.addCircleArc(inner[k], centre, inner[(k + 1) % 4]) for k in range(4)]
-            outer_arcs = [geo.addCircleArc(outer[k], centre, outer[(k + 1) % 4]) for k in range(4)]
-            radials = [geo.addLine(inner[k], outer[k]) for k in range(4)]
-            surfaces = []
-            for k in range(4):
-                # counter-clockwise: out along radial k, along the outer arc, back in, back along the inner arc
-                loop = geo.addCurveLoop([radials[k], outer_arcs[k], -radials[(k + 1) % 4], -inner_arcs[k]])
-                surfaces.append(geo.addPlaneSurface([loop]))
+            surfaces, arcs, radials = _ring_surfaces(geo, cx, cy, inner_radius, outer_radius)
             geo.synchronize()
             mesh = gmsh.model.mesh
-            for arc in inner_arcs + outer_arcs:
-                mesh.setTransfiniteCurve(arc, n_around // 4 + 1)
-            for line in radials:
-                mesh.setTransfiniteCurve(line, n_radial + 1)
-            for s in surfaces:
-                mesh.setTransfiniteSurface(s)
-                mesh.setRecombine(2, s)
+            _structure(mesh, surfaces, arcs, radials, n_radial, n_around)
             mesh.generate(2)
             tags, coords, _ = mesh.getNodes()
             types, _, element_nodes = mesh.getElements(2)
@@ -89,20 +128,66 @@ def annulus(center, inner_radius: float, outer_radius: float, size: float) -> Qu
 
     if list(types) != [_GMSH_QUAD]:
         raise MeshError(f"gmsh made element types {list(types)} for the annulus, expected only quadrangles (3)")
-    position = np.full(int(tags.max()) + 1, -1, dtype=np.int64)
-    position[tags.astype(np.int64)] = np.arange(tags.size)
-    points = coords.reshape(-1, 3)[:, :2]
-    cells = position[np.asarray(element_nodes[0], dtype=np.int64)].reshape(-1, 4)
-    used, cells = np.unique(cells, return_inverse=True)  # drop the centre point, renumber in gmsh's order
-    cells = cells.reshape(-1, 4)
-    nodes = points[used]
-    # put the nodes of the circles exactly on them (gmsh places them to ~1e-16 relative)
-    d = nodes - (cx, cy)
-    radius = np.hypot(d[:, 0], d[:, 1])
-    for r in (inner_radius, outer_radius):
-        on = np.abs(radius - r) <= 1e-9 * outer_radius
-        nodes[on] = (cx, cy) + d[on] * (r / radius[on])[:, None]
+    points, cells = _used_nodes(tags, coords, element_nodes[0], 4)
+    nodes = np.ascontiguousarray(points[:, :2])
+    _onto_circles(nodes, cx, cy, inner_radius, outer_radius)
     p = nodes[cells]
     signed = np.sum(p[..., 0] * np.roll(p[..., 1], -1, axis=1) - np.roll(p[..., 0], -1, axis=1) * p[..., 1], axis=1)
     cells[signed < 0] = cells[signed < 0][:, ::-1]
     return QuadMesh(nodes, cells)
+
+
+def ring_layers(thickness: float, size: float, nz: int | None = None) -> int:
+    """Layers of hexahedra through a thick ring's ``thickness``: ``nz`` when given, else
+    ``round(thickness / size)`` (halves rounded up, at least 1)."""
+    if nz is not None:
+        return int(nz)
+    return max(1, math.floor(thickness / size + 0.5))
+
+
+def thick_annulus(center, inner_radius: float, outer_radius: float, thickness: float, size: float,
+                  nz: int | None = None) -> HexMesh:
+    """Hexahedral mesh of the thick ring ``inner_radius <= |(x, y) − center| <= outer_radius``,
+    ``0 <= z <= thickness``: the quadrilaterals of :func:`annulus` (element size ``size``)
+    extruded along z in :func:`ring_layers` layers (gmsh's structured extrusion,
+    recombined into hexahedra). Nodes on the two cylinders lie exactly on them, so the
+    volume is ``t (π(R² − Ri²)) sin θ / θ``, ``θ = 2π / n_around``."""
+    cx, cy = (float(c) for c in center)
+    inner_radius, outer_radius, size = float(inner_radius), float(outer_radius), float(size)
+    thickness = float(thickness)
+    if not thickness > 0 or not math.isfinite(thickness):
+        raise MeshError(f"a thick annulus needs a finite thickness > 0, got {thickness}")
+    n_radial, n_around = annulus_divisions(inner_radius, outer_radius, size)
+    layers = ring_layers(thickness, size, nz)
+    if layers < 1:
+        raise MeshError(f"a thick annulus needs at least one layer through its thickness, got {layers}")
+    import gmsh
+
+    with _LOCK:
+        _start(gmsh, "thick-annulus")
+        try:
+            geo = gmsh.model.geo
+            surfaces, arcs, radials = _ring_surfaces(geo, cx, cy, inner_radius, outer_radius)
+            geo.extrude([(2, s) for s in surfaces], 0.0, 0.0, thickness, numElements=[layers], recombine=True)
+            geo.synchronize()
+            mesh = gmsh.model.mesh
+            _structure(mesh, surfaces, arcs, radials, n_radial, n_around)
+            mesh.generate(3)
+            tags, coords, _ = mesh.getNodes()
+            types, _, element_nodes = mesh.getElements(3)
+        finally:
+            gmsh.finalize()
+
+    if list(types) != [_GMSH_HEXAHEDRON]:
+        raise MeshError(f"gmsh made element types {list(types)} for the thick annulus, expected only hexahedra (5)")
+    nodes, cells = _used_nodes(tags, coords, element_nodes[0], 8)
+    nodes = np.array(nodes)
+    xy = nodes[:, :2].copy()
+    _onto_circles(xy, cx, cy, inner_radius, outer_radius)
+    nodes[:, :2] = xy
+    for z in (0.0, thickness):  # the two flat faces exactly at z = 0 and z = thickness
+        nodes[np.abs(nodes[:, 2] - z) <= 1e-9 * thickness, 2] = z
+    det = corner_jacobians(nodes, cells)
+    mirrored = np.all(det < 0, axis=1)
+    cells[mirrored] = cells[mirrored][:, HEX_MIRROR]
+    return HexMesh(nodes, cells)

@@ -25,7 +25,7 @@ import numpy as np
 
 from .quad import MeshError, _check_duplicates
 
-__all__ = ["HexMesh", "HEX_CORNERS", "HEX_FACES", "box"]
+__all__ = ["HexMesh", "HEX_CORNERS", "HEX_FACES", "HEX_MIRROR", "box", "corner_jacobians"]
 
 #: local node ``a`` of a hexahedron is the corner ``HEX_CORNERS[a]`` of ``[−1, 1]³`` (VTK order)
 HEX_CORNERS = np.array(
@@ -38,6 +38,10 @@ HEX_CORNERS = np.array(
 HEX_FACES = np.array(
     [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]], dtype=np.int64
 )
+
+#: a hexahedron's local nodes with its faces ``ζ = ±1`` swapped: the order that turns an
+#: inverted hexahedron (nodes in the mirror order, every corner Jacobian negative) right
+HEX_MIRROR = np.array([4, 5, 6, 7, 0, 1, 2, 3], dtype=np.int64)
 
 # the three neighbours of each corner along the reference axes ξ, η, ζ (an edge leaving it)
 _ALONG = np.array([[1, 3, 4], [0, 2, 5], [3, 1, 6], [2, 0, 7], [5, 7, 0], [4, 6, 1], [7, 5, 2], [6, 4, 3]])

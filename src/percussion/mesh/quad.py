@@ -279,9 +279,14 @@ def read(path: str | Path) -> QuadMesh:
     other surface cells (6-node triangles, 8- or 9-node quadrilaterals, polygons),
     degenerate triangles and points off the plane ``z = constant`` are refused.
     """
+    path = Path(path)
+    return _quad_mesh_from(_read_meshio(path), path)
+
+
+def _read_meshio(path: Path):
+    """The ``meshio.Mesh`` of the file, or a :class:`MeshError` saying why it cannot be read."""
     import meshio
 
-    path = Path(path)
     if not path.is_file():
         why = "it is a directory" if path.is_dir() else "it does not exist"
         raise MeshError(f"cannot read mesh file {path}: {why}")
@@ -298,6 +303,11 @@ def read(path: str | Path) -> QuadMesh:
         raise MeshError(f"cannot read mesh file {path}: {detail or 'meshio gave up on it'}") from None
     if said.getvalue():  # what meshio said about a file it did read: pass it on
         sys.stderr.write(said.getvalue())
+    return m
+
+
+def _quad_mesh_from(m, path: Path) -> QuadMesh:
+    """The checked :class:`QuadMesh` of the surface cells of ``m``, read from ``path`` (see :func:`read`)."""
     quads = [np.asarray(b.data, dtype=np.int64).reshape(-1, 4) for b in m.cells if b.type == "quad"]
     triangles = [np.asarray(b.data, dtype=np.int64).reshape(-1, 3) for b in m.cells if b.type == "triangle"]
     others = sorted({b.type for b in m.cells if _other_surface_cell(b.type)})

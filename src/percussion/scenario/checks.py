@@ -8,6 +8,7 @@ and the default ``q_path`` cut off at the material's ``q``.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 from collections.abc import Sequence
@@ -54,13 +55,23 @@ def _read_table(ctx: _Context, path: str, data: Any, section: _Section) -> dict[
     return out
 
 
+def _with_none(cls: type, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with None for the fields of ``cls`` that have no default and were not
+    given (an obstacle's ``segment`` when it gives a ``polygon``; :func:`_check_dimension`
+    says when neither is given)."""
+    missing = [f.name for f in dataclasses.fields(cls)
+               if f.name not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    return {**kwargs, **dict.fromkeys(missing)}
+
+
 def _read_section(ctx: _Context, name: str, data: dict) -> Any:
     section = _SECTIONS[name]
     if section.array:
         raw = data.get(name, [])
         if not isinstance(raw, (list, tuple)):
             raise _wrong_type(ctx, name, raw, f"an array of tables ([[{name}]])")
-        return tuple(section.cls(**_read_table(ctx, f"{name}[{i}]", t, section)) for i, t in enumerate(raw))
+        return tuple(section.cls(**_with_none(section.cls, _read_table(ctx, f"{name}[{i}]", t, section)))
+                     for i, t in enumerate(raw))
     if name not in data and section.required:
         raise ctx.error(name, f"{name} is missing: the scenario needs a [{name}] table")
     if name not in data and section.optional:
