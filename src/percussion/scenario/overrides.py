@@ -146,16 +146,21 @@ def _drop_replaced_damage(data: dict, notes: dict[str, str]) -> None:
 
 
 def _drop_replaced_mesh_form(data: dict, notes: dict[str, str]) -> None:
-    """``--set mesh.size=...`` replaces the file's ``mesh.nx, mesh.ny`` and ``--set mesh.nx=...``
-    (or ``ny``) the file's ``mesh.size``: the two forms of a rectangle's mesh exclude each other."""
+    """``--set mesh.size=...`` replaces the file's ``mesh.nx, mesh.ny`` (and a box's
+    ``mesh.nz``) and ``--set mesh.nx=...`` (or ``ny``, or a box's ``nz``) the file's
+    ``mesh.size``: the two forms of a rectangle's or a box's mesh exclude each other. A
+    thick annulus' ``mesh.nz`` (its layers) goes with its ``mesh.size`` and stays."""
     mesh = data.get("mesh")
     if not isinstance(mesh, dict):
         return
+    geometry = data.get("geometry")
+    box = isinstance(geometry, dict) and geometry.get("kind") == "box"
+    counts = ("nx", "ny", "nz") if box else ("nx", "ny")
     sized = "mesh.size" in notes
-    counted = "mesh.nx" in notes or "mesh.ny" in notes
+    counted = any(f"mesh.{k}" in notes for k in counts)
     if sized and not counted:
-        mesh.pop("nx", None)
-        mesh.pop("ny", None)
+        for k in counts:
+            mesh.pop(k, None)
     elif counted and not sized:
         mesh.pop("size", None)
 
