@@ -532,3 +532,15 @@ def test_a_3d_scenario_round_trips_through_toml(tmp_path):
     ring = from_dict(changed(RING, ("mesh.nz", 3)))
     (tmp_path / "ring.toml").write_text(to_toml(ring))
     assert to_dict(load(tmp_path / "ring.toml")) == to_dict(ring)
+
+
+def test_the_docs_3d_example_is_a_valid_scenario():
+    from pathlib import Path
+
+    guide = (Path(__file__).parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    section = guide.split("## 3-D scenarios", 1)[1]
+    example = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    s = from_dict(tomllib.loads(example))
+    m = build_mesh(s)
+    validate_against_mesh(s, m)
+    assert m.n_cells == 64 and s.clamped[0].components == ("z",) and s.before.angular_velocity == (0.0, 0.0, 0.5)

@@ -45,9 +45,11 @@ def unbased(s):
 
 
 def test_the_builtins_are_the_papers_in_its_order():
-    # then the calibrated bars (issue 14; their values are checked in tests/test_calibrate.py)
+    # then the others sorted: the 3-D ones (tests/test_scenario_3d.py) and the calibrated bars (issue 14;
+    # their values are checked in tests/test_calibrate.py)
     assert builtin_names() == ["falling-bar", "falling-bar-light", "annular-disk", "slab-impact",
-                               "falling-bar-calibrated", "falling-bar-light-calibrated"]
+                               "corner-impact", "falling-bar-3d", "falling-bar-calibrated",
+                               "falling-bar-light-calibrated"]
 
 
 @pytest.mark.parametrize("name", list(PAPER))
