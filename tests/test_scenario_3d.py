@@ -544,3 +544,17 @@ def test_the_docs_3d_example_is_a_valid_scenario():
     m = build_mesh(s)
     validate_against_mesh(s, m)
     assert m.n_cells == 64 and s.clamped[0].components == ("z",) and s.before.angular_velocity == (0.0, 0.0, 0.5)
+
+
+def test_a_normal_nearly_normal_to_its_polygon_becomes_the_polygons():
+    """Within 1e-4 rad the polygon's own normal replaces the given one (on its side), so
+    that the whole face of gap 0 touches: 5 x 3 nodes of the bottom, none lost to the
+    tilt of 5e-5 rad (100 mm across it: 5e-3 mm off the face)."""
+    s = from_dict(changed(BRICK, ("obstacles.0.normal", [0.0, 1.0, 5e-5])))
+    assert s.obstacles[0].normal == (0.0, 1.0, 0.0)
+    assert contact_nodes(build_mesh(s), s.obstacles[0]).size == 15
+    exact = from_dict(changed(BRICK, ("obstacles.0.normal", [0.0, 2.0, 0.0])))
+    assert exact.obstacles[0].normal == (0.0, 1.0, 0.0)
+    floor = [[-960.0, -140.0, 390.0], [240.0, -940.0, 390.0], [960.0, 140.0, -390.0], [-240.0, 940.0, -390.0]]
+    typed = from_dict(changed(BRICK, ("obstacles.0.polygon", floor), ("obstacles.0.normal", [0.2857, 0.4286, 0.8571])))
+    np.testing.assert_allclose(typed.obstacles[0].normal, np.array([2.0, 3.0, 6.0]) / 7.0, rtol=1e-14)

@@ -18,7 +18,7 @@ from typing import Any
 from .messages import _Context, _entries, _join, _leaf, _suggest, _type_name, show
 from .model import Before, Geometry, Material, MeshSpec, Scenario, Thermal
 from .settings import SolverSettings
-from .shapes import NORMAL_TOL, normal_angle, plane_normal
+from .shapes import NORMAL_TOL, SAME_NORMAL, normal_angle, plane_normal
 from .schema import _KINDS, _REQUIRED, _SECTIONS, _TOP_KEYS, _USED_BY, _Section, _description, _string, _wrong_type
 
 __all__ = ["from_dict"]
@@ -245,10 +245,15 @@ def _check_dimension(ctx: _Context, geometry: Geometry, parts: dict) -> None:
                     f"{p} = {show(list(value))} has the wrong shape: expected {_VECTOR_FORM[item.dim]}, got "
                     f"{_entries(len(value))} (it goes with {name}[{i}].{form}, a {item.dim}-D {form})",
                 )
-    for i, o in enumerate(parts["obstacles"]):
+    obstacles = list(parts["obstacles"])
+    for i, o in enumerate(obstacles):
         if o.polygon is None:
             continue
         angle = normal_angle(o.normal, o.polygon)
+        if SAME_NORMAL < angle <= NORMAL_TOL:  # the polygon's own normal, on the side the file gives
+            n = plane_normal(o.polygon)
+            n = n if float(n @ o.normal) > 0 else -n
+            obstacles[i] = dataclasses.replace(o, normal=tuple(float(c) + 0.0 for c in n))
         if angle > NORMAL_TOL:
             n = plane_normal(o.polygon)
             p = f"obstacles[{i}]"
@@ -258,6 +263,7 @@ def _check_dimension(ctx: _Context, geometry: Geometry, parts: dict) -> None:
                 f"degrees off the polygon's normal ±{show([float(f'{c:.6g}') + 0.0 for c in n])} (allowed: "
                 f"{NORMAL_TOL:g} rad); the normal must be perpendicular to the obstacle's face",
             )
+    parts["obstacles"] = tuple(obstacles)
     for i, c in enumerate(parts["clamped"]):
         if c.components is not None and c.dim == 2 and "z" in c.components:
             p = f"clamped[{i}].components"

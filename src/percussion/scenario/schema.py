@@ -112,7 +112,7 @@ def _vector_3(ctx: _Context, path: str, value: Any) -> tuple[float, float, float
 
 def _unit_vector(ctx: _Context, path: str, value: Any) -> tuple[float, ...]:
     v = _vector(ctx, path, value)
-    norm = math.sqrt(math.fsum(x * x for x in v))
+    norm = math.hypot(*v)
     if norm == 0.0:
         raise ctx.error(path, f"{path} = {show(value)} is the zero vector: {_leaf(path)} must be nonzero")
     if abs(norm - 1.0) <= 4 * np.finfo(float).eps:  # already unit: keep it, so that loading is idempotent

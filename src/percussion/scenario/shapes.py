@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["polygon_defect", "plane_normal", "normal_angle", "PLANE_TOL", "REPEAT_TOL", "NORMAL_TOL"]
+__all__ = ["polygon_defect", "plane_normal", "normal_angle", "PLANE_TOL", "REPEAT_TOL", "NORMAL_TOL", "SAME_NORMAL"]
 
 #: a vertex may lie off the polygon's plane by this × the polygon's size (its largest
 #: distance between two vertices): a few digits of rounding in a hand-written vertex
@@ -21,6 +21,9 @@ PLANE_TOL = 1e-6
 REPEAT_TOL = 1e-9
 #: an obstacle's normal may be this far (radians) from its polygon's plane normal
 NORMAL_TOL = 1e-4
+#: a normal this close (radians) to the polygon's is kept as given (exact axes stay
+#: exact); a farther one, within NORMAL_TOL, is replaced by the polygon's own normal
+SAME_NORMAL = 1e-12
 #: the exterior angles of a simple convex polygon add up to 2π; this much slack (radians)
 _TURN_TOL = 1e-6
 
