@@ -558,3 +558,13 @@ def test_a_normal_nearly_normal_to_its_polygon_becomes_the_polygons():
     floor = [[-960.0, -140.0, 390.0], [240.0, -940.0, 390.0], [960.0, 140.0, -390.0], [-240.0, 940.0, -390.0]]
     typed = from_dict(changed(BRICK, ("obstacles.0.polygon", floor), ("obstacles.0.normal", [0.2857, 0.4286, 0.8571])))
     np.testing.assert_allclose(typed.obstacles[0].normal, np.array([2.0, 3.0, 6.0]) / 7.0, rtol=1e-14)
+
+
+def test_a_3d_sweep_varies_3_vector_velocities_and_refuses_2_vectors():
+    from percussion.studies.cases import parse_vary
+
+    (vary,) = parse_vary(["before.velocity=[0,0,-1000];[0,0,-2000]"], "falling-bar-3d", [])
+    assert vary.values == ([0, 0, -1000], [0, 0, -2000])
+    with pytest.raises(ScenarioError, match=r"--vary before.velocity, value 1 of 2 .*before.velocity = \[0.0, -1000.0\] "
+                                            r"has the wrong shape: expected \[x, y, z\]"):
+        parse_vary(["before.velocity=[0,-1000];[0,0,-2000]"], "falling-bar-3d", [])
