@@ -10,7 +10,7 @@ cells), :mod:`.triangles` (the triangles of a mesh file split into quadrilateral
 percussions touch, and the check that they touch the body at all).
 """
 
-from .boundary import contact_nodes, nodes_on_segment, validate_against_mesh
+from .boundary import check_dimension, contact_nodes, nodes_on_segment, validate_against_mesh
 from .build import build_mesh, coarser, velocity_before
 from .files import read
 from .gmsh import annulus, annulus_divisions, thick_annulus
@@ -33,5 +33,6 @@ __all__ = [
     "velocity_before",
     "nodes_on_segment",
     "contact_nodes",
+    "check_dimension",
     "validate_against_mesh",
 ]

@@ -10,6 +10,7 @@ Units are the paper's: N, mm, s (velocities in mm/s).
 
 One module per job: :mod:`.model` (the data classes), :mod:`.schema` (the keys and their
 converters), :mod:`.checks` (``from_dict``), :mod:`.messages` (the wording of errors),
+:mod:`.shapes` (the planar convex polygons of a 3-D scenario),
 :mod:`.settings` (every tolerance of the solver, the ``[solver]`` table),
 :mod:`.overrides` (``--set KEY=VALUE``), :mod:`.toml_io` (``load``, ``to_dict``,
 ``to_toml``) and :mod:`.builtin` (the built-in scenarios).

@@ -2,7 +2,8 @@
 
 Holds :func:`from_dict` and what it applies: the key, type and range checks of each
 table of :data:`~.schema._SECTIONS`, the checks across keys (the geometry kind and the
-keys it needs, the two forms of a rectangle's mesh, the continuation path ``q_path``)
+keys it needs, the two forms of a rectangle's or a box's mesh, the 2-D or 3-D forms of
+the obstacles, clamps, percussions and velocities, the continuation path ``q_path``)
 and the default ``q_path`` cut off at the material's ``q``.
 """
 

@@ -1,7 +1,9 @@
 """The scenario's schema: one job, to say which keys a scenario has and how each is read.
 
-Holds the converters of TOML values (``_float``, ``_point``, ``_segment``, ...), each of
-which checks its value's type and shape; the range rules; :class:`_Key` and
+Holds the converters of TOML values (``_float``, ``_point``, ``_segment``, ``_vector``
+(2 or 3 numbers), ``_polygon``, ``_components``, ...), each of which checks its value's
+type and shape (whether a vector needs 2 or 3 numbers is checked with the scenario's
+dimension, :func:`~.checks._check_dimension`); the range rules; :class:`_Key` and
 :class:`_Section` and the table of sections :data:`_SECTIONS` (key name, converter,
 required or not, range, field of the data class); and the geometry kinds with the keys
 each requires or refuses. :mod:`.checks` applies it.
