@@ -1,0 +1,240 @@
+"""Post-processing and outputs of 3-D results on hexahedral meshes, from hand-made fields.
+
+No 3-D collision is solved here: the fields (nodal ``U+ (n, 3)``, ``β+``) are made by hand
+on :func:`percussion.mesh.box` meshes, and a result is a small stand-in object holding
+what the post-processing reads.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from percussion import operators
+from percussion.mesh import box
+from percussion.mesh.hex import HEX_CORNERS, HexMesh, _shape_gradients
+from percussion.pieces import find_fragments, is_debris, rigid_fit, rigid_velocity
+from percussion.post.regime import classify, fragment_motions, polygon_distance
+from percussion.scenario.model import Obstacle
+
+
+def _reference_hex_rule(mesh):
+    """The 2×2×2 Gauss rule of Q1 hexahedra, written out here (weights ``det J``)."""
+    g = HEX_CORNERS / np.sqrt(3.0)
+    N = np.prod(1.0 + g[:, None, :] * HEX_CORNERS[None, :, :], axis=2) / 8.0  # (8 points, 8 nodes)
+    dN = _shape_gradients(g)
+    X = mesh.nodes[mesh.cells]
+    J = np.einsum("cai,gaj->cgij", X, dN)
+    grad = np.einsum("gaj,cgji->cgai", dN, np.linalg.inv(J))
+    points = np.einsum("ga,cai->cgi", N, X)
+    return operators.GaussRule(np.linalg.det(J).ravel(), N, grad, points, mesh.cells, mesh.n_nodes)
+
+
+def _has_hex_rule() -> bool:
+    try:
+        return operators.gauss_rule(box((1, 1, 1), (1, 1, 1))).N.shape == (8, 8)
+    except Exception:  # noqa: BLE001 - any failure: the operators have no 3-D rule yet
+        return False
+
+
+@pytest.fixture(autouse=True)
+def hex_rule(monkeypatch):
+    """The operators' Gauss rule when it handles hexahedra, else the reference rule above
+    (in :mod:`percussion.pieces`, which reads it)."""
+    if not _has_hex_rule():
+        import percussion.pieces
+
+        original = operators.gauss_rule
+        monkeypatch.setattr(percussion.pieces, "gauss_rule",
+                            lambda mesh: _reference_hex_rule(mesh) if mesh.dim == 3 else original(mesh))
+
+
+def distorted_box(seed: int = 0) -> HexMesh:
+    """A 4 × 3 × 2 box with its inner nodes moved at random (cells stay valid)."""
+    mesh = box((4.0, 3.0, 2.0), (4, 3, 2))
+    x = mesh.nodes.copy()
+    inner = np.all((x > 1e-9) & (x < np.array([4.0, 3.0, 2.0]) - 1e-9), axis=1)
+    x[inner] += np.random.default_rng(seed).uniform(-0.2, 0.2, (int(inner.sum()), 3))
+    return HexMesh(x, mesh.cells)
+
+
+def cut_bar(x_cut: float = 15.0, size=(40.0, 4.0, 4.0), divisions=(40, 4, 4)):
+    """A bar of unit cubes with β+ = 0 on the node plane ``x = x_cut``: the two layers of
+    cells beside it have mean β+ = 0.5 (broken), the rest is sound."""
+    mesh = box(size, divisions)
+    beta = np.where(np.isclose(mesh.nodes[:, 0], x_cut), 0.0, 1.0)
+    return mesh, beta
+
+
+# ------------------------------------------------------------------- rigid fits
+
+
+def test_rigid_fit_is_exact_on_a_rigid_field():
+    mesh = distorted_box()
+    rng = np.random.default_rng(3)
+    v, omega, about = rng.normal(size=3), rng.normal(size=3), np.array([1.0, -2.0, 0.5])
+    U = v + np.cross(omega, mesh.nodes - about)
+    (piece,), fid = find_fragments(mesh, np.ones(mesh.n_nodes), U)
+    assert np.all(fid == 0) and piece.measure == pytest.approx(24.0, rel=1e-12)
+    assert piece.volume == piece.measure and piece.dim == 3
+    np.testing.assert_allclose(piece.angular_velocity, omega, atol=1e-12)
+    # v at the centroid: the rigid motion about `about`, read at x_c
+    np.testing.assert_allclose(piece.velocity, v + np.cross(omega, piece.centroid - about), atol=1e-12)
+    assert piece.residual < 1e-13
+    np.testing.assert_allclose(piece.rigid_velocity(mesh.nodes), U, atol=1e-12)
+    d = piece.to_dict()
+    assert d["volume"] == pytest.approx(24.0) and "area" not in d and len(d["angular_velocity"]) == 3
+
+
+def test_rigid_fit_of_a_shear_by_hand():
+    """U = (0, 0, x − x_c) on a unit cube: v = 0, I_yy = ∫(dx² + dz²) = 1/6, (Σ d × U)_y =
+    −∫dx² = −1/12, so ω = (0, −1/2, 0); the rest, (dz/2, 0, dx/2), is a pure strain:
+    residual² = ∫(dx² + dz²)/4 / ∫dx² = 1/2."""
+    mesh = box((1.0, 1.0, 1.0), (2, 2, 2), origin=(-0.5, -0.5, -0.5))
+    U = np.column_stack([np.zeros(mesh.n_nodes), np.zeros(mesh.n_nodes), mesh.nodes[:, 0]])
+    (piece,), _ = find_fragments(mesh, np.ones(mesh.n_nodes), U)
+    np.testing.assert_allclose(piece.centroid, 0.0, atol=1e-15)
+    np.testing.assert_allclose(piece.velocity, 0.0, atol=1e-15)
+    np.testing.assert_allclose(piece.angular_velocity, [0.0, -0.5, 0.0], atol=1e-14)
+    assert piece.residual == pytest.approx(np.sqrt(0.5), rel=1e-12)
+
+
+def test_rigid_fit_in_2d_keeps_a_scalar_omega():
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    U = rigid_velocity([1.0, 2.0], 3.0, [0.5, 0.5], X)
+    xc, v, omega, res = rigid_fit(X, U, np.ones(4), np.zeros(4, dtype=np.int64), 1)
+    assert omega.shape == (1,) and omega[0] == pytest.approx(3.0) and res[0] < 1e-15
+    np.testing.assert_allclose(v[0], [1.0, 2.0])
+
+
+def test_a_damaged_layer_splits_the_bar_into_two_pieces():
+    mesh, beta = cut_bar()
+    left_v, right_omega = np.array([0.0, 0.0, 1000.0]), np.array([0.0, 2.0, 0.0])
+    right_c = np.array([28.0, 2.0, 2.0])  # the centroid of x in [16, 40]
+    U = np.where(mesh.nodes[:, :1] < 15.0, left_v, np.cross(right_omega, mesh.nodes - right_c))
+    frags, fid = find_fragments(mesh, beta, U)
+    assert len(frags) == 2
+    right, left = frags  # by decreasing volume
+    assert right.volume == pytest.approx(24 * 16.0, rel=1e-12) and left.volume == pytest.approx(14 * 16.0, rel=1e-12)
+    column = mesh.cell_centroids[:, 0]
+    np.testing.assert_array_equal(fid, np.select([column < 14, column > 16], [1, 0], -1))
+    np.testing.assert_allclose(right.centroid, right_c, atol=1e-12)
+    np.testing.assert_allclose(left.centroid, [7.0, 2.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(left.velocity, left_v, atol=1e-9)
+    np.testing.assert_allclose(left.angular_velocity, 0.0, atol=1e-9)
+    np.testing.assert_allclose(right.velocity, 0.0, atol=1e-9)
+    np.testing.assert_allclose(right.angular_velocity, right_omega, atol=1e-12)
+    assert left.residual < 1e-12 and right.residual < 1e-12
+    body = float(mesh.cell_volumes.sum())
+    assert not is_debris(left, body) and not is_debris(right, body)
+    # a slice of 16 cells 0.25 thick cut off the end: 0.625 % of the volume, debris by volume
+    mesh, beta = cut_bar(0.5, divisions=(160, 4, 4))
+    frags, _ = find_fragments(mesh, beta, np.zeros((mesh.n_nodes, 3)))
+    assert [len(f.cells) for f in frags] == [157 * 16, 16]
+    assert frags[1].volume == pytest.approx(4.0) and is_debris(frags[1], 640.0) and not is_debris(frags[0], 640.0)
+
+
+def test_shape_errors_name_the_field():
+    mesh, beta = cut_bar()
+    with pytest.raises(ValueError, match=r"U_plus must have shape \(\d+, 3\)"):
+        find_fragments(mesh, beta, np.zeros((mesh.n_nodes, 2)))
+
+
+# ---------------------------------------------------------------------- regime
+
+
+def test_regime_of_a_cut_bar_is_fractured_with_a_two_element_sheet():
+    mesh, beta = cut_bar()
+    c = classify(mesh, beta)
+    assert c["regime"] == "fractured" and c["n_pieces"] == 2 and not c["partial_cracks"]
+    (zone,) = c["zones"]
+    assert zone["kind"] == "band" and zone["n_cells"] == 32 and zone["volume"] == pytest.approx(32.0)
+    np.testing.assert_allclose(zone["extents"], [4.0, 4.0, 2.0], atol=1e-12)
+    assert zone["width_elements"] == pytest.approx(2.0)  # V / (L1 L2 h) = 32 / (4 · 4 · 1)
+    assert zone["boundary_stretches"] == 1 and zone["encircles"] and zone["through"]
+    np.testing.assert_allclose(zone["centroid"], [15.0, 2.0, 2.0])
+    assert c["damaged_volume_fraction"] == pytest.approx(32 / 640) and c["band_volume_fraction"] == pytest.approx(32 / 640)
+    assert "area" not in zone and "damaged_area_fraction" not in c and "shared faces" in c["rule"]
+
+
+def test_a_crack_from_the_top_part_way_down_is_partial():
+    mesh, beta = cut_bar()
+    beta[mesh.nodes[:, 2] < 2.5] = 1.0  # only the nodes at z = 3, 4: the top layer of cells
+    c = classify(mesh, beta)
+    assert c["regime"] == "not fractured" and c["partial_cracks"]
+    (zone,) = c["zones"]
+    assert zone["n_cells"] == 8 and zone["boundary_stretches"] == 1
+    assert not zone["encircles"] and not zone["through"]  # top and both sides: one disc-like patch
+
+
+def test_a_slit_through_the_thickness_of_a_plate_runs_through():
+    """A plate 12 × 12 × 2 with β+ = 0 on x = 6 for 4 ≤ y ≤ 8: the zone meets the top and
+    the bottom in two separate patches, so it runs through, in one piece."""
+    mesh = box((12.0, 12.0, 2.0), (12, 12, 2))
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    beta = np.where(np.isclose(x, 6.0) & (y > 3.5) & (y < 8.5), 0.0, 1.0)
+    c = classify(mesh, beta)
+    (zone,) = c["zones"]
+    assert zone["boundary_stretches"] == 2 and zone["through"] and not zone["encircles"]
+    assert c["n_pieces"] == 1 and c["regime"] == "fractured"
+
+
+def test_a_damaged_cube_inside_is_diffuse_and_fragmented():
+    mesh = box((12.0, 12.0, 12.0), (12, 12, 12))
+    inside = np.all((mesh.nodes >= 3.0 - 1e-9) & (mesh.nodes <= 9.0 + 1e-9), axis=1)
+    c = classify(mesh, np.where(inside, 0.0, 1.0))
+    (zone,) = c["zones"]
+    # 6³ cells inside and the 6 × 36 beside its faces (mean β+ = 0.5); widths 8 along the axes
+    assert zone["n_cells"] == 432 and zone["kind"] == "diffuse"
+    assert zone["width_elements"] == pytest.approx(432 / 64)
+    assert zone["boundary_stretches"] == 0 and not zone["through"]
+    assert c["regime"] == "fragmented" and c["diffuse_volume_fraction"] == pytest.approx(432 / 1728)
+
+
+def test_polygon_distance():
+    square = [(0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (2.0, 2.0, 0.0), (0.0, 2.0, 0.0)]
+    assert polygon_distance([1.0, 1.5, 3.0], square) == pytest.approx(3.0)
+    assert polygon_distance([1.0, 1.5, -3.0], square[::-1]) == pytest.approx(3.0)
+    assert polygon_distance([5.0, 1.0, 4.0], square) == pytest.approx(5.0)  # to the edge x = 2: (3, 0, 4)
+    assert polygon_distance([-1.0, -1.0, 0.0], square) == pytest.approx(np.sqrt(2.0))  # to the corner
+
+
+def _obstacle(x0: float, x1: float) -> Obstacle:
+    """A floor z = 0 under x0 ≤ x ≤ x1 of the 4 × 4 cross-section, normal +z."""
+    return Obstacle(segment=None, normal=(0.0, 0.0, 1.0), lambda_s=1.0,
+                    polygon=((x0, 0.0, 0.0), (x1, 0.0, 0.0), (x1, 4.0, 0.0), (x0, 4.0, 0.0)))
+
+
+def fake_result(mesh, U, obstacles, clamped_dofs=(), speed=1000.0):
+    """What :func:`fragment_motions` reads of a result."""
+    return SimpleNamespace(
+        mesh=mesh, U_plus=U, scenario=SimpleNamespace(obstacles=list(obstacles)),
+        problem=SimpleNamespace(clamped_dofs=np.asarray(clamped_dofs, dtype=np.int64), velocity_scale=lambda: speed),
+    )
+
+
+def test_motions_of_three_pieces_on_two_floors():
+    """A bar cut at x = 15 and 30: the left piece rebounds from the floor under it and
+    spins about z, the middle one slides along the second floor, the right one falls
+    with no floor under it (its reference: the nearest floor, the second)."""
+    mesh, beta = cut_bar()
+    beta = np.minimum(beta, cut_bar(30.0)[1])
+    x = mesh.nodes
+    U = np.zeros((mesh.n_nodes, 3))
+    left, middle, right = x[:, 0] < 15.0, (x[:, 0] > 15.0) & (x[:, 0] < 30.0), x[:, 0] > 30.0
+    U[left] = [0.0, 0.0, 800.0] + np.cross([0.0, 0.0, 5.0], x[left] - [7.0, 2.0, 2.0])
+    U[middle] = [400.0, 0.0, 5.0]  # a normal part 0.5 % of the speed: still
+    U[right] = [0.0, 0.0, -500.0]
+    frags, _ = find_fragments(mesh, beta, U)
+    result = fake_result(mesh, U.ravel(), [_obstacle(0.0, 10.0), _obstacle(18.0, 25.0)], clamped_dofs=[2])
+    by_place = {round(float(f.centroid[0])): m for f, m in zip(frags, fragment_motions(result, frags))}
+    assert sorted(by_place) == [7, 22, 35]
+    l, m, r = by_place[7], by_place[22], by_place[35]
+    assert l["touches_obstacles"] == [0] and l["motion"] == "rebounds" and l["rotates"] and l["clamped"]
+    assert l["normal_velocity"] == pytest.approx(800.0)
+    assert l["rotation_speed"] == pytest.approx(5.0 * np.sqrt(7.0**2 + 2.0**2 + 2.0**2))
+    assert l["contact_normal_velocity"] == pytest.approx(800.0)
+    assert m["touches_obstacles"] == [1] and m["motion"] == "slides" and not m["rotates"]
+    np.testing.assert_allclose(m["tangential_velocity"], [400.0, 0.0, 0.0], atol=1e-9)
+    assert r["touches_obstacles"] == [] and r["reference_obstacle"] == 1 and r["motion"] == "falls"
+    assert r["normal_velocity"] == pytest.approx(-500.0) and not r["clamped"]
