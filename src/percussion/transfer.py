@@ -4,7 +4,10 @@
 the cell that holds it and the reference coordinates ``(ξ, η)`` there (the bilinear map
 ``x(ξ, η) = Σ_a N_a(ξ, η) x_a`` inverted by Newton's method), then
 ``u(x) = Σ_a N_a(ξ, η) u_a`` with the shape functions of
-:func:`percussion.operators.shape_functions`. A point outside every cell (the nodes of a
+:func:`percussion.operators.shape_functions`. On a hexahedral mesh the same with the
+trilinear map ``x(ξ, η, ζ) = Σ_a N_a x_a`` and the eight shape functions
+``N_a = (1 + ξ ξ_a)(1 + η η_a)(1 + ζ ζ_a)/8`` (:func:`trilinear`). A point outside every
+cell (the nodes of a
 finer mesh on a curved boundary lie outside the coarser polygon) takes the value at the
 nearest point of the cell it is closest to in reference coordinates (``ξ, η`` clamped to
 ``[−1, 1]``). It is exact for fields that are Q1 on the source mesh, so it prolongs a
@@ -18,18 +21,38 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .mesh import QuadMesh
+from .mesh.hex import HEX_CORNERS
 from .operators import shape_functions
 
-__all__ = ["interpolate", "locate"]
+__all__ = ["interpolate", "locate", "trilinear"]
 
 _NEWTON_ITERATIONS = 12
 
 
-def locate(mesh: QuadMesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(cell (p,), xi (p, 2))``: the cell of ``mesh`` holding each point and the point's
-    reference coordinates in it (clamped to ``[−1, 1]²`` for a point outside the mesh)."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    X = mesh.nodes[mesh.cells]  # (m, 4, 2)
+def trilinear(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Trilinear shape functions ``N_a = Π_i (1 + ξ_i ξ_{a,i}) / 8`` at reference points
+    ``xi (k, 3)`` of ``[−1, 1]³`` and their gradients: ``N (k, 8)``, ``dN (k, 8, 3)``;
+    local node ``a`` is the corner :data:`~percussion.mesh.hex.HEX_CORNERS` ``[a]`` (VTK order)."""
+    f = 1.0 + xi[:, None, :] * HEX_CORNERS[None, :, :]  # (k, 8, 3): the three factors
+    N = np.prod(f, axis=2) / 8.0
+    c = HEX_CORNERS[None, :, :] / 8.0
+    dN = np.stack(
+        [c[..., 0] * f[..., 1] * f[..., 2], f[..., 0] * c[..., 1] * f[..., 2], f[..., 0] * f[..., 1] * c[..., 2]], axis=-1
+    )
+    return N, dN
+
+
+def _shape(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Q1 shape functions of the reference square (``xi (k, 2)``) or cube (``(k, 3)``)."""
+    return trilinear(xi) if xi.shape[1] == 3 else shape_functions(xi)
+
+
+def locate(mesh: QuadMesh, points: np.ndarray, clamp: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(cell (p,), xi (p, dim))``: the cell of ``mesh`` holding each point and the point's
+    reference coordinates in it (clamped to ``[−1, 1]^dim`` for a point outside the mesh
+    unless ``clamp`` is false: then a point is inside the mesh when ``max |ξ_i| ≤ 1``)."""
+    points = np.asarray(points, dtype=float).reshape(-1, mesh.dim)
+    X = mesh.nodes[mesh.cells]  # (m, 4, 2) or (m, 8, 3)
     centroids = X.mean(axis=1)
     radius = float(np.linalg.norm(X - centroids[:, None, :], axis=2).max())
     tree = cKDTree(centroids)
@@ -51,22 +74,25 @@ def locate(mesh: QuadMesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     first = np.ones(order.size, dtype=bool)
     first[1:] = point[order][1:] != point[order][:-1]
     best = order[first]
-    return cell[best], np.clip(xi[best], -1.0, 1.0)
+    return cell[best], np.clip(xi[best], -1.0, 1.0) if clamp else xi[best]
 
 
 def interpolate(mesh: QuadMesh, values: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The nodal field ``values (n, ...)`` of ``mesh`` at ``points (p, 2)``: ``(p, ...)``."""
+    """The nodal field ``values (n, ...)`` of ``mesh`` at ``points (p, dim)``: ``(p, ...)``."""
     values = np.asarray(values, dtype=float)
     if values.shape[0] != mesh.n_nodes:
         raise ValueError(f"values must have one row per node ({mesh.n_nodes}), got {values.shape}")
     cell, xi = locate(mesh, points)
-    N, _ = shape_functions(xi)  # (p, 4)
+    N, _ = _shape(xi)  # (p, 4) or (p, 8)
     return np.einsum("pa,pa...->p...", N, values[mesh.cells[cell]])
 
 
 def _inverse_map(X: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Reference coordinates of the points ``x (k, 2)`` in the cells of corners
-    ``X (k, 4, 2)``, by Newton's method on ``Σ_a N_a(ξ) X_a = x`` from the cell centre."""
+    ``X (k, 4, 2)``, by Newton's method on ``Σ_a N_a(ξ) X_a = x`` from the cell centre
+    (``(k, 3)`` in hexahedra ``(k, 8, 3)``: :func:`_inverse_trilinear`)."""
+    if x.shape[1] == 3:
+        return _inverse_trilinear(X, x)
     xi = np.zeros((len(x), 2))
     for _ in range(_NEWTON_ITERATIONS):
         N, dN = shape_functions(xi)
@@ -77,5 +103,20 @@ def _inverse_map(X: np.ndarray, x: np.ndarray) -> np.ndarray:
         step = np.column_stack(
             [(Jac[:, 1, 1] * r[:, 0] - Jac[:, 0, 1] * r[:, 1]) / det, (-Jac[:, 1, 0] * r[:, 0] + Jac[:, 0, 0] * r[:, 1]) / det]
         )
+        xi = np.clip(xi - step, -3.0, 3.0)  # far outside a cell the map is meaningless: keep ξ bounded
+    return xi
+
+
+def _inverse_trilinear(X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Reference coordinates of the points ``x (k, 3)`` in the hexahedra of corners
+    ``X (k, 8, 3)``: Newton's method on ``Σ_a N_a(ξ) X_a = x`` from the cell centre."""
+    xi = np.zeros((len(x), 3))
+    for _ in range(_NEWTON_ITERATIONS):
+        N, dN = trilinear(xi)
+        r = np.einsum("ka,kai->ki", N, X) - x
+        Jac = np.einsum("kai,kaj->kij", X, dN)  # dx_i/dξ_j
+        singular = np.abs(np.linalg.det(Jac)) <= 0
+        Jac[singular] = np.eye(3)
+        step = np.linalg.solve(Jac, r[..., None])[..., 0]
         xi = np.clip(xi - step, -3.0, 3.0)  # far outside a cell the map is meaningless: keep ξ bounded
     return xi

@@ -1,7 +1,10 @@
 """VTU (VTK unstructured grid) files of the fields, for ParaView, via meshio.
 
-Points get ``z = 0`` and 2-vectors are padded to 3 components with a zero ``z``, as
-ParaView expects; :func:`read_vtu` undoes both.
+A 2-D mesh's cells are written as ``quad`` (VTK_QUAD), a 3-D mesh's
+(:class:`~percussion.mesh.HexMesh`) as ``hexahedron`` (VTK_HEXAHEDRON, the same node
+order). In 2-D, points get ``z = 0`` and 2-vectors are padded to 3 components with a zero
+``z``, as ParaView expects; :func:`read_vtu` undoes both (and only in 2-D: a 3-D file's
+3-vectors stay 3-vectors, even where their ``z`` is zero everywhere).
 
 Field data (one value per file: the scenario's name, ``J``, the impact speed, whether it
 converged) goes into a ``<FieldData>`` block of the ``UnstructuredGrid``, which ParaView
@@ -23,14 +26,15 @@ from xml.sax.saxutils import quoteattr
 import meshio
 import numpy as np
 
-from ..mesh import QuadMesh
+from ..mesh import HexMesh, QuadMesh
 from .files import atomic_path
 
 __all__ = ["read_field_data", "read_vtu", "write_vtu"]
 
 
 def _prepare(fields: Mapping[str, np.ndarray], size: int, where: str) -> dict[str, np.ndarray]:
-    """Check shapes and finiteness; pad ``(size, 2)`` vectors to ``(size, 3)``."""
+    """Check shapes and finiteness; pad ``(size, 2)`` vectors to ``(size, 3)`` (a 3-D
+    mesh has none)."""
     out = {}
     for name, value in fields.items():
         a = np.asarray(value)
@@ -77,8 +81,9 @@ def write_vtu(
     cell_data: Mapping[str, np.ndarray] | None = None,
     field_data: Mapping[str, float | int | bool | str] | None = None,
 ) -> Path:
-    """Write the mesh (cells of type ``quad``), its nodal / cell fields and the
-    ``field_data`` (one number, flag or string each; module docstring) to ``path``.
+    """Write the mesh (cells of type ``quad``, or ``hexahedron`` for a 3-D mesh), its
+    nodal / cell fields and the ``field_data`` (one number, flag or string each; module
+    docstring) to ``path``.
 
     Raises ``ValueError`` naming the field if a value is NaN or inf or a shape is wrong;
     nothing is written then. Returns ``path``.
@@ -86,8 +91,11 @@ def write_vtu(
     pd = _prepare(point_data or {}, mesh.n_nodes, "point")
     cd = _prepare(cell_data or {}, mesh.n_cells, "cell")
     block = _field_data_xml(field_data) if field_data else ""
-    points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
-    m = meshio.Mesh(points, [("quad", mesh.cells)], point_data=pd, cell_data={k: [v] for k, v in cd.items()})
+    if mesh.dim == 3:
+        points, kind = mesh.nodes, "hexahedron"
+    else:
+        points, kind = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)]), "quad"
+    m = meshio.Mesh(points, [(kind, mesh.cells)], point_data=pd, cell_data={k: [v] for k, v in cd.items()})
     with atomic_path(path) as tmp:
         meshio.write(tmp, m, file_format="vtu")
         if block:
@@ -123,17 +131,30 @@ def _unpad(a: np.ndarray) -> np.ndarray:
     return a[:, :2] if a.ndim == 2 and a.shape[1] == 3 and not np.any(a[:, 2]) else a
 
 
-def read_vtu(path: str | Path) -> tuple[QuadMesh, dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Read a file written by :func:`write_vtu`: ``(mesh, point_data, cell_data)``.
+def read_vtu(path: str | Path) -> tuple[QuadMesh | HexMesh, dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Read a file written by :func:`write_vtu`: ``(mesh, point_data, cell_data)``, the
+    mesh a :class:`~percussion.mesh.QuadMesh` (quadrilaterals) or a
+    :class:`~percussion.mesh.HexMesh` (hexahedra).
 
-    Node numbering is kept (point data stays aligned); 3-vectors with zero ``z`` come
-    back as ``(n, 2)``.
+    Node numbering is kept (point data stays aligned); in 2-D, 3-vectors with zero ``z``
+    come back as ``(n, 2)``. Raises ``ValueError`` for a file with neither kind of cell,
+    or with both.
     """
     m = meshio.read(path)
-    blocks = [i for i, b in enumerate(m.cells) if b.type == "quad"]
-    if not blocks:
-        raise ValueError(f"{path} has no quadrilateral cells")
-    mesh = QuadMesh(np.asarray(m.points)[:, :2], np.concatenate([m.cells[i].data for i in blocks]))
-    point_data = {k: _unpad(v) for k, v in m.point_data.items()}
-    cell_data = {k: _unpad(np.concatenate([v[i] for i in blocks])) for k, v in m.cell_data.items()}
+    quads = [i for i, b in enumerate(m.cells) if b.type == "quad"]
+    hexes = [i for i, b in enumerate(m.cells) if b.type == "hexahedron"]
+    if quads and hexes:
+        raise ValueError(f"{path} mixes quadrilaterals and hexahedra; a result holds one kind of cell")
+    if not quads and not hexes:
+        raise ValueError(f"{path} has no quadrilateral or hexahedral cells")
+    blocks = hexes or quads
+    cells = np.concatenate([m.cells[i].data for i in blocks])
+    if hexes:
+        mesh = HexMesh(np.asarray(m.points, dtype=float), cells)
+        unpad = np.asarray
+    else:
+        mesh = QuadMesh(np.asarray(m.points)[:, :2], cells)
+        unpad = _unpad
+    point_data = {k: unpad(v) for k, v in m.point_data.items()}
+    cell_data = {k: unpad(np.concatenate([v[i] for i in blocks])) for k, v in m.cell_data.items()}
     return mesh, point_data, cell_data

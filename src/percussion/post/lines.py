@@ -1,5 +1,10 @@
 """A nodal Q1 field along horizontal lines (the paper's Fig. 4: ``U+_x`` along two lines).
 
+On a hexahedral mesh the lines run along ``x`` at the heights ``y`` and at mid-depth
+``z`` (the middle of the bounding box): each sample point is located in its hexahedron
+and interpolated by :func:`percussion.transfer.locate` (Newton's method on the trilinear
+map); points outside the body get NaN there too.
+
 :func:`sample_lines` evaluates the field at points ``(x, y)`` of horizontal lines
 ``y = const``: for each line it finds the interval that each crossed cell cuts out of
 the line (convex quads: the extreme crossings of its four edges), locates every sample
@@ -18,8 +23,19 @@ import numpy as np
 
 from ..mesh import QuadMesh
 from ..operators import shape_functions
+from ..transfer import locate, trilinear
 
-__all__ = ["default_heights", "sample_lines", "lines_csv_text", "column_names"]
+__all__ = ["default_heights", "mid_depth", "sample_lines", "lines_csv_text", "column_names"]
+
+_INSIDE = 1e-9  # a point is in a hexahedron when max |ξ_i| ≤ 1 + this
+
+
+def mid_depth(mesh) -> float | None:
+    """The depth ``z`` of the lines on a 3-D mesh (the middle of its bounding box); None in 2-D."""
+    if mesh.dim != 3:
+        return None
+    lo, hi = mesh.bounding_box
+    return float(0.5 * (lo[2] + hi[2]))
 
 
 def default_heights(mesh: QuadMesh) -> tuple[float, float]:
@@ -80,6 +96,8 @@ def sample_lines(
         n = max(2, int(np.ceil((hi[0] - lo[0]) / spacing)) + 1)
         x = np.linspace(lo[0], hi[0], n)
     x = np.asarray(x, dtype=float)
+    if mesh.dim == 3:
+        return x, _sample_lines_3d(mesh, field, heights, x)
     tol = 1e-9 * float(np.hypot(*(hi - lo)))
     values = np.full((heights.size, x.size) + field.shape[1:], np.nan)
     flat = field.reshape(mesh.n_nodes, -1)
@@ -102,21 +120,35 @@ def sample_lines(
     return x, values
 
 
-def column_names(heights, components=("x", "y")) -> list[str]:
+def _sample_lines_3d(mesh, field: np.ndarray, heights: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """:func:`sample_lines` on a hexahedral mesh: the lines ``(x, y = height, z = mid-depth)``."""
+    z = mid_depth(mesh)
+    points = np.column_stack([np.tile(x, heights.size), np.repeat(heights, x.size), np.full(x.size * heights.size, z)])
+    cell, xi = locate(mesh, points, clamp=False)
+    inside = np.abs(xi).max(axis=1) <= 1.0 + _INSIDE
+    N, _ = trilinear(np.clip(xi, -1.0, 1.0))
+    flat = field.reshape(mesh.n_nodes, -1)
+    v = np.einsum("ka,kaj->kj", N, flat[mesh.cells[cell]])
+    v[~inside] = np.nan
+    return v.reshape((heights.size, x.size) + field.shape[1:])
+
+
+def column_names(heights, components=("x", "y"), depth: float | None = None) -> list[str]:
     """CSV header with units: ``x (mm)``, then ``U+_<c> at y=<height> mm (mm/s)`` for
-    each line and component."""
-    return ["x (mm)"] + [f"U+_{c} at y={float(y):g} mm (mm/s)" for y in np.atleast_1d(heights) for c in components]
+    each line and component (``at y=<height> mm z=<depth> mm`` on a 3-D body's lines)."""
+    at = "" if depth is None else f" z={float(depth):g} mm"
+    return ["x (mm)"] + [f"U+_{c} at y={float(y):g} mm{at} (mm/s)" for y in np.atleast_1d(heights) for c in components]
 
 
-def lines_csv_text(x: np.ndarray, values: np.ndarray, heights) -> str:
+def lines_csv_text(x: np.ndarray, values: np.ndarray, heights, depth: float | None = None) -> str:
     """CSV text: column ``x`` (mm), then one column per line and velocity component
-    (mm/s), units in the header (:func:`column_names`); empty where the point is outside
-    the body."""
+    (mm/s), units in the header (:func:`column_names`; ``depth``: the lines' ``z`` on a
+    3-D body); empty where the point is outside the body."""
     heights = np.atleast_1d(heights)
     columns = [x] + [values[i, :, j] for i in range(len(heights)) for j in range(values.shape[2])]
     table = np.column_stack(columns)
     out = io.StringIO()
-    out.write(",".join(column_names(heights, ("x", "y")[: values.shape[2]])) + "\n")
+    out.write(",".join(column_names(heights, ("x", "y", "z")[: values.shape[2]], depth)) + "\n")
     for row in table:
         out.write(",".join("" if np.isnan(v) else repr(float(v)) for v in row) + "\n")
     return out.getvalue()
