@@ -445,21 +445,24 @@ _STYLES = ("-", "--", ":", "-.")
 
 def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, title: str) -> Path:
     """``U+_x`` (top) and ``U+_y`` (bottom) in m/s along horizontal lines ``y = heights``
-    against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body.
+    against ``x`` (mm); ``values`` ``(n_lines, n_x, 2)`` in mm/s, NaN outside the body
+    (``(n_lines, n_x, 3)`` on a 3-D body: a third panel, ``U+_z``).
     Each line has its own colour and dash pattern, the later ones drawn thinner on top,
     so that coinciding curves (the two halves of a symmetric ring) both show; a panel
     whose values all lie within ``_NOISE`` of the largest speed is drawn at ``±`` that
     bound, so that float noise shows as the flat 0 it is."""
     values = np.asarray(values, dtype=float)
     heights = np.atleast_1d(heights)
-    if values.ndim != 3 or values.shape[0] != heights.size or values.shape[1:] != (np.size(x), 2):
-        raise ValueError(f"values must have shape ({heights.size}, {np.size(x)}, 2), got {values.shape}")
-    fig = Figure(figsize=(12.0, 6.0), dpi=DPI, layout="constrained")
+    if values.ndim != 3 or values.shape[0] != heights.size or values.shape[1] != np.size(x) or \
+            values.shape[2] not in (2, 3):
+        raise ValueError(f"values must have shape ({heights.size}, {np.size(x)}, 2 or 3), got {values.shape}")
+    k = values.shape[2]
+    fig = Figure(figsize=(12.0, 3.0 * k), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(2, 1, sharex=True)
+    axes = fig.subplots(k, 1, sharex=True)
     fig.suptitle(title)
     scale = float(np.nanmax(np.abs(values), initial=0.0))
-    for j, (ax, name) in enumerate(zip(axes, ("U+_x", "U+_y"))):
+    for j, (ax, name) in enumerate(zip(axes, ("U+_x", "U+_y", "U+_z"))):
         for i, y in enumerate(heights):
             ax.plot(x, values[i, :, j] / 1000.0, label=f"y = {float(y):g} mm", linestyle=_STYLES[i % len(_STYLES)],
                     linewidth=2.2 - 0.8 * min(i, 1), zorder=2 + i)
@@ -473,5 +476,5 @@ def plot_lines(path: str | Path, x: np.ndarray, values: np.ndarray, heights, tit
         ax.legend(fontsize=8, loc="best")
     axes[0].set_title("U+ along horizontal lines (jumps at fractures, linear on rigid pieces; gaps outside the body)",
                       fontsize=9)
-    axes[1].set_xlabel("x (mm)")
+    axes[-1].set_xlabel("x (mm)")
     return _save(fig, path)

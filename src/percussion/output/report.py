@@ -4,6 +4,11 @@
 :func:`summary` and in the README. Every picture's title names the scenario, the impact
 speed ``|U-|`` (and the applied impulse when there is one), the regime and the number
 of pieces.
+
+A 3-D result (a :class:`~percussion.mesh.HexMesh`) gets the same files with its own
+pictures (:mod:`.plots3d`: the surface coloured by β+ and by piece, β+ and ``|U+|`` on
+the three mid-planes, the temperature rise on them) and volumes in place of areas in
+the summary (:func:`summary`).
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import numpy as np
 
 from ..post.energy import energy_balance
 from ..pieces import cell_mean, find_fragments, is_debris
-from ..post.lines import default_heights, lines_csv_text, sample_lines
+from ..post.lines import default_heights, lines_csv_text, mid_depth, sample_lines
 from ..post.regime import OPENING, classify, fragment_motions
 from ..post.thermal import Temperature, temperature, thermal_summary
 from ..result import Result
@@ -25,7 +30,8 @@ from ..solver.report import describe_degraded
 from .files import atomic_write_text
 from .units import units_block
 from .conditions import Conditions
-from .plots import plot_damage, plot_divergence, plot_fragments, plot_lines, plot_temperature, plot_velocity
+from .plots import DAMAGE_LABEL, plot_damage, plot_divergence, plot_fragments, plot_lines, plot_temperature, plot_velocity
+from .plots3d import outlines_of, plot_sections, plot_surface_damage, plot_surface_pieces
 from .vtu import write_vtu
 
 __all__ = [
@@ -49,6 +55,9 @@ __all__ = [
     "HOTTEST_TIE",
     "hottest_cells",
     "OUTPUT_FILES",
+    "OUTPUT_FILES_3D",
+    "nodal",
+    "stress_tensor_cells",
 ]
 
 FRAGMENT_THRESHOLD = 0.5  # a cell is sound when its mean β+ is above this
@@ -71,6 +80,13 @@ OUTPUT_FILES = (
     "lines.csv",
     "lines.png",
     "temperature.png",  # [thermal] only
+    "damage_sections.png",  # 3-D only
+    "velocity_sections.png",  # 3-D only
+)
+#: the pictures of a 3-D result (the others of :data:`OUTPUT_FILES` are 2-D only)
+OUTPUT_FILES_3D = (
+    "summary.json", "result.vtu", "damage.png", "fragments.png", "damage_sections.png", "velocity_sections.png",
+    "lines.csv", "lines.png", "temperature.png",
 )
 
 
@@ -165,13 +181,54 @@ def clear_outputs(out_dir: str | Path) -> None:
             leftover.unlink(missing_ok=True)
 
 
+def nodal(result: Result, U: np.ndarray) -> np.ndarray:
+    """An interleaved velocity ``(dim·n,)`` of ``result`` as nodal vectors ``(n, dim)``."""
+    return np.asarray(U, dtype=float).reshape(-1, result.mesh.dim)
+
+
+def _U_plus(result: Result) -> np.ndarray:
+    return result.U_plus if result.mesh.dim == 2 else nodal(result, result.U)
+
+
+def _U_before(result: Result) -> np.ndarray:
+    return result.U_before if result.mesh.dim == 2 else nodal(result, result.problem.U_before)
+
+
 def _impact_speed(result: Result) -> float:
-    return float(np.linalg.norm(result.U_before, axis=1).max(initial=0.0))
+    return float(np.linalg.norm(_U_before(result), axis=1).max(initial=0.0))
 
 
 def _impulse(result: Result) -> float:
-    """``|∫_ΓP P|``: the total applied impulse per unit depth (N s / mm)."""
-    return float(np.linalg.norm(result.problem.external_load.reshape(-1, 2).sum(axis=0)))
+    """``|∫_ΓP P|``: the total applied impulse (N s per mm of depth in 2-D, N s in 3-D)."""
+    return float(np.linalg.norm(nodal(result, result.problem.external_load).sum(axis=0)))
+
+
+def _strain_rate_norm(result: Result) -> np.ndarray:
+    """Cell mean over the Gauss points of ``||E(U+)||`` (``result.strain_rate_norm`` in 2-D)."""
+    if result.mesh.dim == 2:
+        return result.strain_rate_norm
+    e = (result.problem.strain_rate @ result.U).reshape(result.mesh.n_cells, result.problem.weights.size //
+                                                         result.mesh.n_cells, -1)
+    return np.linalg.norm(e, axis=2).mean(axis=1)
+
+
+def _measure_key(mesh) -> str:
+    """``area`` in 2-D, ``volume`` in 3-D: the name of a piece's or a zone's measure."""
+    return "volume" if mesh.dim == 3 else "area"
+
+
+#: the order of a symmetric tensor's six components in VTK (ParaView): xx, yy, zz, xy, yz, xz
+_VTK_TENSOR = (0, 1, 2, 5, 3, 4)
+
+
+def stress_tensor_cells(result: Result) -> np.ndarray:
+    """The cell mean of the percussion stress as VTK's six symmetric-tensor components
+    ``[Σxx, Σyy, Σzz, Σxy, Σyz, Σxz]`` (N s/mm², 3-D): the stored strain-vector form
+    ``[Σxx, Σyy, Σzz, √2 Σyz, √2 Σxz, √2 Σxy]`` with its shear parts divided by √2."""
+    m = result.mesh.n_cells
+    sigma = np.asarray(result.stress, dtype=float).reshape(m, -1, 6).mean(axis=1)
+    sigma[:, 3:] /= np.sqrt(2.0)
+    return sigma[:, _VTK_TENSOR]
 
 
 def regime(result: Result) -> dict:
@@ -188,15 +245,15 @@ def regime(result: Result) -> dict:
 def fragment_dicts(result: Result, fragments) -> list[dict]:
     """Each fragment's summary: :meth:`Fragment.to_dict`, its motion (:func:`fragment_motions`)
     and whether it is mesh-scale debris (:func:`percussion.pieces.is_debris`)."""
-    body = float(result.mesh.cell_areas.sum())
+    body = float(result.mesh.cell_measures.sum())
     return [
         {**f.to_dict(), **m, "debris": is_debris(f, body)} for f, m in zip(fragments, fragment_motions(result, fragments))
     ]
 
 
-def _pieces(fragments, body_area: float) -> int:
+def _pieces(fragments, body_measure: float) -> int:
     """The pieces that are not mesh-scale debris."""
-    return sum(not is_debris(f, body_area) for f in fragments)
+    return sum(not is_debris(f, body_measure) for f in fragments)
 
 
 def degraded_steps(result: Result) -> dict[str, str]:
@@ -225,7 +282,7 @@ def minima(result: Result, fragments=None) -> list[dict]:
         if start == result.start and fragments is not None:
             frags = fragments
         else:
-            frags, _ = find_fragments(r.mesh, r.beta, r.U_plus, FRAGMENT_THRESHOLD)
+            frags, _ = find_fragments(r.mesh, r.beta, _U_plus(r), FRAGMENT_THRESHOLD)
         same = [
             p for p in points
             if abs(p["objective"] - J) <= SAME_POINT * abs(best) and p["n_fragments"] == len(frags)
@@ -240,10 +297,10 @@ def minima(result: Result, fragments=None) -> list[dict]:
                 "objective": J,
                 "gap": (J - best) / abs(best) if best else 0.0,
                 "n_fragments": len(frags),
-                "n_pieces_without_debris": _pieces(frags, float(r.mesh.cell_areas.sum())),
+                "n_pieces_without_debris": _pieces(frags, float(r.mesh.cell_measures.sum())),
                 "regime": regime(r)["regime"],
                 "fragments": [
-                    {"area": float(f.area), "velocity": [float(v) for v in f.velocity], "motion": m["motion"],
+                    {_measure_key(r.mesh): float(f.measure), "velocity": [float(v) for v in f.velocity], "motion": m["motion"],
                      "rotates": m["rotates"]}
                     for f, m in zip(frags, motions)
                 ],
@@ -315,20 +372,32 @@ def summary(result: Result, fragments=None, temp: Temperature | None = None) -> 
     :func:`find_fragments` and ``temp`` by :func:`temperature_of` when the caller has them
     already. ``units`` names the unit of every number (:mod:`percussion.output.units`).
     With a ``[thermal]`` table it has ``thermal`` (:func:`thermal_summary`, its ``hottest``
-    with ``tied``: the other cells of :func:`hottest_cells`), else not."""
+    with ``tied``: the other cells of :func:`hottest_cells`), else not.
+
+    A 3-D result has the same keys but for the measures: ``mesh.dim`` (3; absent in 2-D),
+    ``damaged_volume_fraction`` for ``damaged_area_fraction``, each piece's ``volume``
+    for ``area`` and its ``angular_velocity`` a 3-vector ``[ωx, ωy, ωz]`` (rad/s) with
+    ``velocity`` ``[vx, vy, vz]``, ``tangential_velocity`` the vector ``v_t``, the
+    ``regime``'s ``*_volume_fraction`` and its zones' ``volume``, ``volume_fraction``,
+    ``extents`` and ``encircles``, ``minima[].fragments[].volume``, the ``thermal`` hot
+    region's ``volume``; the units of :func:`~.units.units_block` for ``dim = 3``."""
     if temp is None:
         temp = temperature_of(result)
     if fragments is None:
-        fragments, _ = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
+        fragments, _ = find_fragments(result.mesh, result.beta, _U_plus(result), FRAGMENT_THRESHOLD)
     sound = cell_mean(result.mesh, result.beta) > FRAGMENT_THRESHOLD
-    areas = result.mesh.cell_areas
+    areas = result.mesh.cell_measures
+    dim = result.mesh.dim
+    mesh_block = {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h}
+    if dim == 3:
+        mesh_block["dim"] = 3
     violation = result.constraint_violation
     found = minima(result, fragments)
     almost, steps = almost_solved_steps(result)
     data = {
         "scenario": result.scenario.name,
-        "units": units_block(),
-        "mesh": {"n_elements": result.mesh.n_cells, "n_nodes": result.mesh.n_nodes, "h": result.mesh.h},
+        "units": units_block(dim),
+        "mesh": mesh_block,
         "parameters": to_dict(result.scenario),
         "impact_speed": _impact_speed(result),
         "impulse": _impulse(result),
@@ -359,7 +428,7 @@ def summary(result: Result, fragments=None, temp: Temperature | None = None) -> 
         "n_debris": len(fragments) - _pieces(fragments, float(areas.sum())),
         "fragments": fragment_dicts(result, fragments),
         "fragment_threshold": FRAGMENT_THRESHOLD,
-        "damaged_area_fraction": float(areas[~sound].sum() / areas.sum()),
+        f"damaged_{_measure_key(result.mesh)}_fraction": float(areas[~sound].sum() / areas.sum()),
         "regime": regime(result),
         "warnings": list(result.problem.warnings),
     }
@@ -415,9 +484,12 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
     lines ``y = line_heights``, default 1/4 and 3/4 of the height of the body's bounding
     box) and the PNG pictures (``damage``, ``velocity``, ``divergence``, ``fragments``,
     ``lines``; ``temperature`` and the cell fields ``T_plus``, ``T_rise`` with a
-    ``[thermal]`` table) to ``out_dir``; return the summary and the written paths."""
+    ``[thermal]`` table) to ``out_dir``; return the summary and the written paths. A 3-D
+    result writes :data:`OUTPUT_FILES_3D` (:func:`_write_outputs_3d`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if result.mesh.dim == 3:
+        return _write_outputs_3d(result, out, line_heights)
     fragments, fragment_id = find_fragments(result.mesh, result.beta, result.U_plus, FRAGMENT_THRESHOLD)
     temp = temperature_of(result)
     data = _finite(summary(result, fragments, temp))
@@ -480,6 +552,80 @@ def write_outputs(result: Result, out_dir: str | Path, line_heights=None) -> dic
             out / "temperature.png", result.mesh, temp.T_rise,
             f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity / 1e6:.4g} J/(kg K)) — {tag}",
             hottest_cells(temp.T_rise), conditions=drawn, label=f"T+ − T- (K), {shown}",
+        )
+    atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
+    return {"summary": data, "paths": paths}
+
+
+def _write_outputs_3d(result: Result, out: Path, line_heights=None) -> dict:
+    """:func:`write_outputs` of a 3-D result: ``summary.json``; ``result.vtu`` with
+    hexahedra (the 2-D run's fields, ``U_plus`` and ``U_before`` as 3-vectors, and the
+    cell field ``stress``: :func:`stress_tensor_cells`); ``lines.csv`` and ``lines.png``
+    (``U+`` along ``x`` at the heights ``y = line_heights`` and mid-depth ``z``);
+    ``damage.png`` and ``fragments.png`` (the outer surface coloured by β+ and by piece);
+    ``damage_sections.png`` and ``velocity_sections.png`` (β+ and ``|U+|`` on the three
+    mid-planes); ``temperature.png`` (the rise on the mid-planes, the hottest cells
+    ringed) with a ``[thermal]`` table."""
+    mesh = result.mesh
+    U_plus = _U_plus(result)
+    fragments, fragment_id = find_fragments(mesh, result.beta, U_plus, FRAGMENT_THRESHOLD)
+    temp = temperature_of(result)
+    data = _finite(summary(result, fragments, temp))
+    thermal_fields = {} if temp is None else {"T_plus": temp.T_plus, "T_rise": temp.T_rise}
+    contact = np.zeros(mesh.n_nodes)
+    np.add.at(contact, result.problem.contact_nodes, result.contact_reaction)
+    write_vtu(
+        out / "result.vtu",
+        mesh,
+        point_data={
+            "U_plus": U_plus,
+            "beta_plus": result.beta,
+            "U_before": _U_before(result),
+            "beta_before": result.beta_before,
+            "contact_reaction": contact,
+        },
+        cell_data={
+            "div_U_plus": result.div_U_plus,
+            "strain_rate_norm": _strain_rate_norm(result),
+            "pressure": result.pressure,
+            "stress": stress_tensor_cells(result),
+            "fragment_id": fragment_id,
+            **thermal_fields,
+        },
+        field_data=vtu_field_data(data),
+    )
+    tag = title_tag(result.scenario.name, data)
+    heights = default_heights(mesh) if line_heights is None else tuple(float(y) for y in line_heights)
+    x, along = sample_lines(mesh, U_plus, heights)
+    depth = mid_depth(mesh)
+    atomic_write_text(out / "lines.csv", lines_csv_text(x, along, heights, depth))
+    drawn = outlines_of(result.scenario)
+    speed = np.linalg.norm(U_plus, axis=1) / 1000.0
+    paths = {
+        "summary": out / "summary.json",
+        "vtu": out / "result.vtu",
+        "damage": plot_surface_damage(out / "damage.png", mesh, result.beta, f"Damage after the collision — {tag}",
+                                      outlines=drawn),
+        "fragments": plot_surface_pieces(out / "fragments.png", mesh, fragment_id, data["fragments"],
+                                         f"Pieces and their velocities — {tag}", outlines=drawn),
+        "damage_sections": plot_sections(out / "damage_sections.png", mesh, result.beta,
+                                         f"Damage on the mid-planes — {tag}", DAMAGE_LABEL, cmap="RdYlBu",
+                                         vmin=0.0, vmax=1.0),
+        "velocity_sections": plot_sections(out / "velocity_sections.png", mesh, speed,
+                                           f"Velocity after on the mid-planes — {tag}", "|U+| (m/s)", vmin=0.0),
+        "lines_csv": out / "lines.csv",
+        "lines": plot_lines(out / "lines.png", x, along, heights,
+                            f"Velocity along lines at mid-depth z = {depth:g} mm — {tag}"),
+    }
+    if temp is not None:
+        before = data["thermal"]["T_before"]
+        shown = (f"T- = {before['max']:.5g} K" if before["max"] == before["min"]
+                 else f"T- from {before['min']:.5g} to {before['max']:.5g} K")
+        paths["temperature"] = plot_sections(
+            out / "temperature.png", mesh, temp.T_rise,
+            f"Temperature rise T+ − T- (C = {temp.thermal.heat_capacity / 1e6:.4g} J/(kg K)) on the mid-planes — {tag}",
+            f"T+ − T- (K), {shown}", cmap="inferno", vmin=0.0,
+            marks=mesh.cell_centroids[hottest_cells(temp.T_rise)],
         )
     atomic_write_text(paths["summary"], json.dumps(data, indent=2) + "\n")
     return {"summary": data, "paths": paths}

@@ -16,11 +16,20 @@ N·s²/mm⁴ = tonne/mm³, ``ρC`` is N/(mm²·K), an energy per volume per K):
 of a list", ``*`` for "any key"; an exact path wins over a ``*`` one. ``"1"`` marks a
 dimensionless number (ratios, relative residuals, counts, flags). :func:`unit_of`
 finds a path's unit.
+
+A 3-D body (hexahedra) has no depth: its energies are N·mm, the percussion ``P`` an
+impulse per mm² of boundary (N·s/mm²), the total ``impulse`` N·s, nodal contact
+reactions N·s, and its measures are volumes: :data:`UNITS_3D` (:func:`units_3d`) is
+:data:`UNITS` with those units and the 3-D keys (``fragments[].volume``,
+``damaged_volume_fraction``, ``regime.zones[].extents``, ``parameters.mesh.nz``, the
+polygons, ...) in place of the 2-D ones; ``units_block(3)`` and ``unit_of(path, 3)``
+read it.
 """
 
 from __future__ import annotations
 
-__all__ = ["SYSTEM", "UNITS", "units_block", "unit_of"]
+__all__ = ["SYSTEM", "SYSTEM_3D", "UNITS", "UNITS_3D", "FIELD_UNITS", "FIELD_UNITS_3D", "units_block", "unit_of",
+           "units_3d"]
 
 SYSTEM = (
     "N, mm, s; plane strain: energies, impulses and reactions are per mm of depth "
@@ -194,15 +203,70 @@ FIELD_UNITS: dict[str, str] = {
 }
 
 
-def unit_of(path: str) -> str | None:
-    """The unit of a summary path (``fragments[].velocity``): the exact entry, else the
-    entry with the last key replaced by ``*``; None when :data:`UNITS` has neither."""
-    if path in UNITS:
-        return UNITS[path]
+SYSTEM_3D = (
+    "N, mm, s; 3-D body: energies N*mm, impulses N*s, percussions per mm^2 of boundary; "
+    "'1' = dimensionless; '[]' = each list element, '*' = any key"
+)
+ENERGY_3D = "N*mm"
+
+# the keys whose name says "area" in 2-D and "volume" in 3-D
+_AREA_KEYS = {
+    "minima[].fragments[].area": ("minima[].fragments[].volume", "mm^3"),
+    "fragments[].area": ("fragments[].volume", "mm^3"),
+    "damaged_area_fraction": ("damaged_volume_fraction", "1"),
+    "regime.damaged_area_fraction": ("regime.damaged_volume_fraction", "1"),
+    "regime.band_area_fraction": ("regime.band_volume_fraction", "1"),
+    "regime.diffuse_area_fraction": ("regime.diffuse_volume_fraction", "1"),
+    "regime.zones[].area": ("regime.zones[].volume", "mm^3"),
+    "regime.zones[].area_fraction": ("regime.zones[].volume_fraction", "1"),
+    "thermal.hot_region.area": ("thermal.hot_region.volume", "mm^3"),
+}
+
+
+def units_3d() -> dict[str, str]:
+    """:data:`UNITS` for a 3-D body (module docstring)."""
+    out = {}
+    for key, unit in UNITS.items():
+        key, unit = _AREA_KEYS.get(key, (key, unit))
+        out[key] = ENERGY_3D if unit == ENERGY else unit
+    out.update({
+        "mesh.dim": "1",
+        "impulse": "N*s",
+        "regime.zones[].extents": "mm",
+        "regime.zones[].encircles": "1",
+        "parameters.mesh.nz": "1",
+        "parameters.geometry.*": "mm",
+        "parameters.obstacles[].polygon": "mm",
+        "parameters.clamped[].polygon": "mm",
+        "parameters.clamped[].components": "1",
+        "parameters.percussions[].polygon": "mm",
+        "parameters.percussions[].impulse": "N*s/mm^2 (per mm^2 of boundary)",
+    })
+    return out
+
+
+UNITS_3D: dict[str, str] = units_3d()
+FIELD_UNITS_3D: dict[str, str] = {
+    **FIELD_UNITS,
+    "contact_reaction": "N*s (nodal)",
+    "stress": "N*s/mm^2 (cell mean; symmetric tensor xx, yy, zz, xy, yz, xz)",
+}
+
+
+def unit_of(path: str, dim: int = 2) -> str | None:
+    """The unit of a summary path (``fragments[].velocity``) of a ``dim``-D result: the
+    exact entry, else the entry with the last key replaced by ``*``; None when
+    :data:`UNITS` (:data:`UNITS_3D`) has neither."""
+    units = UNITS_3D if dim == 3 else UNITS
+    if path in units:
+        return units[path]
     head, _, _ = path.rpartition(".")
-    return UNITS.get(f"{head}.*" if head else "*")
+    return units.get(f"{head}.*" if head else "*")
 
 
-def units_block() -> dict:
-    """``summary.json``'s ``units``: ``system`` (the conventions) and ``keys`` (:data:`UNITS`)."""
+def units_block(dim: int = 2) -> dict:
+    """``summary.json``'s ``units``: ``system`` (the conventions) and ``keys`` (:data:`UNITS`,
+    :data:`UNITS_3D` for ``dim = 3``) and ``fields`` (those of ``result.vtu``)."""
+    if dim == 3:
+        return {"system": SYSTEM_3D, "keys": dict(UNITS_3D), "fields": dict(FIELD_UNITS_3D)}
     return {"system": SYSTEM, "keys": dict(UNITS), "fields": dict(FIELD_UNITS)}
