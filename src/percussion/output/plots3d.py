@@ -148,9 +148,9 @@ class Outline(tuple):
 
 
 _OUTLINE_STYLE = {
-    "obstacle": dict(color="0.15", linewidth=2.0, label="obstacle face"),
-    "clamp": dict(color="black", linewidth=2.0, linestyle="--", label="clamped (U+ = 0)"),
-    "load": dict(color="crimson", linewidth=2.0, label="percussion"),
+    "obstacle": dict(color="0.15", linewidth=2.0, label="obstacle face (outlined, also where the body hides it)"),
+    "clamp": dict(color="black", linewidth=2.0, linestyle="--", label="clamped face (outlined)"),
+    "load": dict(color="crimson", linewidth=2.0, label="struck face (percussion, outlined)"),
 }
 
 

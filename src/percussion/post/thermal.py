@@ -88,9 +88,10 @@ def _node_cell_weights(problem, nodes: np.ndarray):
     """``W (len(nodes), m)``: the share ``∫_K φ_i / ∫ φ_i`` of each node's support in each cell."""
     import scipy.sparse as sp
 
-    N = problem.interpolation  # (4m, n)
+    N = problem.interpolation  # (n_gauss m, n)
+    m = problem.mesh.n_cells
     per_cell = sp.csr_matrix(
-        (problem.weights, (np.repeat(np.arange(problem.mesh.n_cells), 4), np.arange(problem.weights.size))),
+        (problem.weights, (np.repeat(np.arange(m), problem.weights.size // m), np.arange(problem.weights.size))),
         shape=(problem.mesh.n_cells, problem.weights.size),
     ) @ N  # (m, n): ∫_K φ_i
     W = per_cell[:, nodes].T.tocsr()
@@ -99,11 +100,38 @@ def _node_cell_weights(problem, nodes: np.ndarray):
     return sp.diags(1.0 / total) @ W
 
 
+def _facets_with_cells(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The boundary facets (edges ``(f, 2)``, faces ``(f, 4)`` in 3-D) and their cells."""
+    if mesh.dim == 3:
+        return mesh.boundary_facets, mesh.boundary_facet_index // 6
+    return boundary_facets(mesh)
+
+
+def facet_node_shares(nodes: np.ndarray, facets: np.ndarray) -> np.ndarray:
+    """``∫_f φ_a`` for each node ``a`` of each facet, ``(f, k)``: ``ℓ/2`` for a 2-node edge;
+    for a bilinear 4-node face, the 2×2 Gauss rule of ``φ_a |∂x/∂ξ × ∂x/∂η|`` (``A/4`` on a
+    parallelogram)."""
+    if facets.shape[1] == 2:
+        length = np.linalg.norm(nodes[facets[:, 1]] - nodes[facets[:, 0]], axis=1)
+        return np.repeat(0.5 * length[:, None], 2, axis=1)
+    g = 1.0 / np.sqrt(3.0)
+    ref = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    points = ref * g
+    N = 0.25 * (1 + points[:, None, 0] * ref[None, :, 0]) * (1 + points[:, None, 1] * ref[None, :, 1])  # (4, 4)
+    dxi = 0.25 * ref[None, :, 0] * (1 + points[:, None, 1] * ref[None, :, 1])
+    deta = 0.25 * ref[None, :, 1] * (1 + points[:, None, 0] * ref[None, :, 0])
+    X = nodes[facets]  # (f, 4, 3)
+    tx, ty = np.einsum("ga,fai->fgi", dxi, X), np.einsum("ga,fai->fgi", deta, X)
+    dA = np.linalg.norm(np.cross(tx, ty), axis=2)  # (f, 4 points)
+    return np.einsum("fg,ga->fa", dA, N)
+
+
 def _contact_heat(result: Result, functional: Functional | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per cell, the heat dissipated on its contact facets: the contact term's heat
     (``λs|U+ + U-|²/2``, with ``lambda_n``, ``lambda_t``, per facet) plus each contact
-    node's ``r_N N·(U+ + U-)/2`` shared among its contact facets by length (the cells
-    holding the node when it has none); and which cells touch a contact."""
+    node's ``r_N N·(U+ + U-)/2`` shared among its contact facets by ``∫_f φ_i``
+    (:func:`facet_node_shares`: length in 2-D, area in 3-D; the cells holding the node
+    when it has none); and which cells touch a contact."""
     p = result.problem
     mesh = p.mesh
     J = Functional.of(p, result.q) if functional is None else functional
@@ -111,7 +139,7 @@ def _contact_heat(result: Result, functional: Functional | None = None) -> tuple
     mean = 0.5 * (result.U + p.U_before).reshape(p.n_nodes, -1)
     touching = np.zeros(mesh.n_cells, dtype=bool)
     touching[p.contact_facet_cells] = True
-    facets, owner = boundary_facets(mesh)
+    facets, owner = _facets_with_cells(mesh)
     reaction_work = result.contact_reaction * np.einsum("ij,ij->i", p.contact_normals, mean[p.contact_nodes])
     row = 0
     for obstacle in result.scenario.obstacles:
@@ -120,19 +148,19 @@ def _contact_heat(result: Result, functional: Functional | None = None) -> tuple
         row += nodes.size
         inside = np.zeros(mesh.n_nodes, dtype=bool)
         inside[nodes] = True
-        mine = inside[facets[:, 0]] & inside[facets[:, 1]]
+        mine = inside[facets].all(axis=1)
         f, cells = facets[mine], owner[mine]
-        length = np.linalg.norm(mesh.nodes[f[:, 1]] - mesh.nodes[f[:, 0]], axis=1)
+        share = facet_node_shares(mesh.nodes, f)  # ∫_f φ_i: ℓ/2 on an edge
         work = reaction_work[rows]
-        # each node's r_N work onto its facets in proportion to ∫_f φ_i = ℓ/2
+        # each node's r_N work onto its facets in proportion to ∫_f φ_i
         local = np.full(mesh.n_nodes, -1)
         local[nodes] = np.arange(nodes.size)
         along = np.zeros(nodes.size)
-        for end in (0, 1):
-            np.add.at(along, local[f[:, end]], 0.5 * length)
-        for end in (0, 1):
+        for end in range(f.shape[1]):
+            np.add.at(along, local[f[:, end]], share[:, end])
+        for end in range(f.shape[1]):
             i = local[f[:, end]]
-            np.add.at(out, cells, work[i] * 0.5 * length / along[i])
+            np.add.at(out, cells, work[i] * share[:, end] / along[i])
         alone = along == 0
         if np.any(alone):  # a node touching the obstacle with no facet: onto the cells holding it
             W = _node_cell_weights(p, nodes[alone])
@@ -194,7 +222,7 @@ def temperature(result: Result, thermal: Thermal, T_before=None) -> Temperature:
     if T_before.shape != (m,) or not np.all(np.isfinite(T_before)) or np.any(T_before <= 0):
         raise ValueError(f"the temperature before must be a cell field of {m} finite absolute temperatures (K) > 0")
     h = heat(result)
-    area = result.problem.weights.reshape(m, 4).sum(axis=1)
+    area = result.problem.weights.reshape(m, -1).sum(axis=1)  # the cells' areas (volumes in 3-D)
     rise = (h.volume + thermal.contact_share * h.contact) / (result.problem.material.rho * thermal.heat_capacity * area)
     return Temperature(T_before=T_before, T_plus=T_before + rise, T_rise=rise, heat=h, thermal=thermal)
 
@@ -211,14 +239,14 @@ def thermal_summary(result: Result, temp: Temperature, damaged_below: float = 0.
     """``summary.json``'s ``thermal``: the settings, ``T_plus`` and ``T_rise`` (max, min,
     area-weighted mean), the hottest cell and the hottest region (the connected cells
     around it whose rise is at least :data:`HOT_FRACTION` of the largest: their
-    bounding box, whether they touch a contact and how much of them is damaged: a node
+    bounding box, its area (``volume`` in 3-D), whether they touch a contact and how much of them is damaged: a node
     of the cell with ``β+`` below ``damaged_below``), where the heat comes from, and the check
     ``∫ρC(T+ − T-) + contact heat into the obstacles + [∫Ψ] = D_vol + D_contact`` of the
     energy balance."""
     mesh = result.mesh
     th = temp.thermal
     h = temp.heat
-    area = result.problem.weights.reshape(-1, 4).sum(axis=1)
+    area = result.problem.weights.reshape(mesh.n_cells, -1).sum(axis=1)
     beta_cell = result.beta[mesh.cells].mean(axis=1)
     beta_low = result.beta[mesh.cells].min(axis=1)
     damaged = beta_low < damaged_below  # a cell of a band: one of its nodes broken
@@ -227,7 +255,7 @@ def thermal_summary(result: Result, temp: Temperature, damaged_below: float = 0.
     selected = temp.T_rise >= HOT_FRACTION * top if top > 0 else np.zeros(mesh.n_cells, dtype=bool)
     label, n_zones = mesh.components(selected)
     region = label == label[hot] if selected[hot] else np.zeros(mesh.n_cells, dtype=bool)
-    xy = mesh.nodes[mesh.cells[region]].reshape(-1, 2)
+    xy = mesh.nodes[mesh.cells[region]].reshape(-1, mesh.dim)
 
     def where(at_contact: bool, is_damaged: bool) -> str:
         names = [n for n, flag in (("contact", at_contact), ("damaged band", is_damaged)) if flag]
@@ -263,7 +291,7 @@ def thermal_summary(result: Result, temp: Temperature, damaged_below: float = 0.
         "hot_region": {
             "fraction_of_max": HOT_FRACTION,
             "n_cells": int(region.sum()),
-            "area": float(area[region].sum()),
+            "volume" if mesh.dim == 3 else "area": float(area[region].sum()),
             "bounding_box": [[float(v) for v in xy.min(axis=0)], [float(v) for v in xy.max(axis=0)]]
             if region.any() else [],
             "centroid": [float(v) for v in (area[region] @ mesh.cell_centroids[region]) / area[region].sum()]
