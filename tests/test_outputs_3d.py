@@ -398,10 +398,22 @@ def test_summary_of_a_3d_result_has_volumes_and_vector_omegas(no_energy_balance)
     assert unit_of("regime.zones[].extents", 3) == "mm" and unit_of("fragments[].volume", 2) is None
 
 
-def test_write_outputs_of_a_3d_result(tmp_path, no_energy_balance):
-    import json
+@pytest.fixture
+def no_pictures(monkeypatch):
+    """The pictures of write_outputs as empty files (they take seconds; the picture tests
+    below and the slow test draw them)."""
+    import percussion.output.report as report
 
-    from matplotlib.image import imread
+    def empty(path, *args, **kwargs):
+        path.write_bytes(b"")
+        return path
+
+    for name in ("plot_surface_damage", "plot_surface_pieces", "plot_sections", "plot_lines"):
+        monkeypatch.setattr(report, name, empty)
+
+
+def test_write_outputs_of_a_3d_result(tmp_path, no_energy_balance, no_pictures):
+    import json
 
     from percussion.output.report import OUTPUT_FILES_3D, write_outputs
     from percussion.output.vtu import read_vtu
@@ -422,9 +434,35 @@ def test_write_outputs_of_a_3d_result(tmp_path, no_energy_balance):
     assert cells["fragment_id"].max() == 1
     header = (tmp_path / "lines.csv").read_text().splitlines()[0]
     assert header.startswith("x (mm),U+_x at y=1 mm z=2 mm (mm/s),U+_y at y=1 mm z=2 mm (mm/s),U+_z at y=1 mm")
+    assert set(written["paths"]) == {"summary", "vtu", "damage", "fragments", "damage_sections", "velocity_sections",
+                                     "lines_csv", "lines"}
+
+
+@pytest.mark.slow
+def test_the_pictures_of_a_3d_result_are_drawn(tmp_path, no_energy_balance):
+    from matplotlib.image import imread
+
+    from percussion.output.report import write_outputs
+
+    write_outputs(cracked_result(), tmp_path)
     for name in ("damage.png", "fragments.png", "damage_sections.png", "velocity_sections.png", "lines.png"):
         img = imread(tmp_path / name)[..., :3]
         assert img.shape[1] >= 1200 and img.std() > 0.05, name  # drawn, not blank
+
+
+def test_sections_picture_of_a_cell_field_rings_the_hottest(tmp_path):
+    from matplotlib.image import imread
+
+    from percussion.output.plots3d import plot_sections
+
+    mesh = box((40.0, 4.0, 4.0), (20, 2, 2))
+    rise = mesh.cell_centroids[:, 0] / 40.0
+    img = imread(plot_sections(tmp_path / "t.png", mesh, rise, "T rise", "K", cmap="inferno", vmin=0.0,
+                               marks=mesh.cell_centroids[[np.argmax(rise)]]))[..., :3]
+    assert img.shape[1] == 1800 and img.std() > 0.1
+    assert np.sum((img[..., 0] < 0.1) & (img[..., 1] > 0.9) & (img[..., 2] > 0.9)) > 20  # the cyan ring
+    with pytest.raises(ValueError, match="nodal .* or cell"):
+        plot_sections(tmp_path / "bad.png", mesh, rise[:-1], "t", "K")
 
 
 def test_surface_picture_shows_the_crack_and_the_view_in_its_title(tmp_path):
