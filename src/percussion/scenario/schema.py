@@ -297,6 +297,7 @@ _SECTIONS: dict[str, _Section] = {
             "move_tolerance": _Key(_float, rule=_POSITIVE),
             "move_residual": _Key(_float, rule=_POSITIVE),
             "move_threshold": _Key(_float, rule=_OPEN_UNIT),
+            "move_mirror": _Key(_bool),
             "starts": _Key(_starts),
             "coarse_starts": _Key(_starts),
             "velocity_solver": _Key(_velocity_solver),

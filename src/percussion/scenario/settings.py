@@ -216,7 +216,11 @@ class SolverSettings:
     relative decrease of ``J`` at which a move is accepted; ``move_residual``: the
     residual of a piece's rigid fit above which it counts as deforming (and a move sets it
     in rigid motion); ``move_threshold``: the cell mean of ``β`` above which a cell is
-    sound (the pieces are the connected sound cells); ``starts``: the starting
+    sound (the pieces are the connected sound cells); ``move_mirror``: where the problem
+    and the best point are mirror-symmetric, a one-piece move whose mirror image (the move
+    of the mirror piece from the same floor) was solved in the same round and raised ``J``
+    or lowered it by less than half of ``move_tolerance`` is not solved but recorded as
+    rejected (its end is that one's mirror image, with the same ``J``); ``starts``: the starting
     paths (of :data:`STARTS`; by default ``continuation`` and ``coarse``, the smallest set
     that reaches the lowest ``J`` on the case set of ``benchmarks/starts.py``, with the
     moves), the lowest ``J`` wins; ``coarse_starts``: the starts that solve the
@@ -243,6 +247,7 @@ class SolverSettings:
     move_tolerance: float = 1e-5
     move_residual: float = 0.02
     move_threshold: float = 0.5
+    move_mirror: bool = True
     starts: tuple[str, ...] = ("continuation", "coarse")
     coarse_starts: tuple[str, ...] = ("direct",)
     velocity_solver: str = "interior-point"
