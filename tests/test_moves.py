@@ -199,3 +199,99 @@ def replace_q(state, settings):
     from dataclasses import replace
 
     return replace(state, q_path=(settings.q_path[-1],))
+
+
+def _symmetric_two_spans():
+    """The bar of 40 × 4 cells broken at mid-span (β = 0 on the middle column of nodes), each
+    half bending (``Uy = −V (1 + ½ cos(2π x / L))``, symmetric about the middle): two
+    deforming pieces, each the mirror image of the other."""
+    from percussion.solver.continuation import SolveOutput
+
+    problem = discretize(percussion.load("falling-bar", ["mesh.nx=40", "mesh.ny=4"]))
+    x = problem.mesh.nodes[:, 0]
+    lo, hi = problem.mesh.bounding_box
+    L, V = hi[0] - lo[0], 1.0e4
+    U = np.zeros((problem.mesh.n_nodes, 2))
+    U[:, 1] = -V * (1.0 + 0.5 * np.cos(2 * np.pi * (x - lo[0]) / L))
+    beta = problem.beta_before.copy()
+    beta[np.abs(x - 0.5 * (lo[0] + hi[0])) < 0.6 * L / 40] = 0.0
+    n_pts = problem.rule.n_points
+    start = SolveOutput("direct", U.ravel(), beta, 1.01, np.zeros((n_pts, 3)), np.zeros(problem.mesh.n_cells),
+                        np.zeros(problem.contact_nodes.size), 1.0e9, {"total": 0.0}, True, 1, 1, 0.0, [])
+    return problem, start
+
+
+def _fake_local_solves(start, change):
+    """Local solves that end at ``J = start J (1 + change(job))`` without solving; the jobs
+    are kept in ``calls``."""
+    from dataclasses import replace
+
+    calls = []
+
+    def run(jobs, first):
+        out = []
+        for name, state in jobs:
+            calls.append(state)
+            out.append(replace(start, objective=start.objective * (1.0 + change(len(calls) - 1, state))))
+        return out
+
+    return run, calls
+
+
+def test_the_mirror_of_the_falling_bar_is_found_and_an_asymmetric_problem_has_none():
+    from percussion.solver.moves import mirror_of
+
+    problem, _ = _symmetric_two_spans()
+    mirror = mirror_of(problem)
+    assert mirror is not None and mirror.axis == 0
+    assert np.array_equal(mirror.nodes[mirror.nodes], np.arange(problem.mesh.n_nodes))  # an involution
+    x = problem.mesh.nodes[:, 0]
+    assert np.allclose(x[mirror.nodes], x.min() + x.max() - x)
+    spinning = discretize(percussion.load("falling-bar", ["mesh.nx=40", "mesh.ny=4", "before.angular_velocity=0.5"]))
+    assert mirror_of(spinning) is None
+
+
+@pytest.mark.parametrize("mirror_on", [True, False])
+def test_a_clearly_rejected_moves_mirror_image_is_recorded_not_solved(mirror_on):
+    from dataclasses import replace as rep
+
+    from percussion.scenario.settings import SolverSettings
+    from percussion.solver.moves import polish
+
+    problem, start = _symmetric_two_spans()
+    settings = rep(SolverSettings(), move_mirror=mirror_on)
+    pieces, _ = find_fragments(problem.mesh, start.beta, start.U.reshape(-1, 2), settings.move_threshold)
+    assert len(pieces) == 2 and all(p.residual > settings.move_residual for p in pieces)
+    run, calls = _fake_local_solves(start, lambda i, state: 1e-4)  # every move raises J
+    best, records = polish(problem, settings, start, local_solves=run, batch=2)
+    assert best is None
+    # all pieces at once, then each piece alone, each from both floors: 6 moves recorded
+    assert [(r.kind, r.pieces, r.floor) for r in records] == [
+        (MoveKind.RIGIDIFY_ALL, (0, 1), 1e-4), (MoveKind.RIGIDIFY_ALL, (0, 1), 1e-5),
+        (MoveKind.RIGIDIFY, (0,), 1e-4), (MoveKind.RIGIDIFY, (0,), 1e-5),
+        (MoveKind.RIGIDIFY, (1,), 1e-4), (MoveKind.RIGIDIFY, (1,), 1e-5)]
+    assert all(not r.accepted and r.objective == pytest.approx(1.0001e9) for r in records)
+    # the mirror images of piece 0's moves are not solved: 4 local solves instead of 6
+    assert len(calls) == (4 if mirror_on else 6)
+    assert ("mirror image of local solve 2" in records[4].note) == mirror_on
+
+
+def test_a_mirror_image_is_solved_when_its_twin_nearly_passed_or_the_point_is_asymmetric():
+    from percussion.scenario.settings import SolverSettings
+    from percussion.solver.moves import polish
+
+    problem, start = _symmetric_two_spans()
+    settings = SolverSettings()
+    # piece 0 alone from the first floor lowers J by 0.8 of the tolerance: not clearly rejected
+    run, calls = _fake_local_solves(start, lambda i, state: -0.8e-5 if i == 2 else 1e-4)
+    _, records = polish(problem, settings, start, local_solves=run, batch=1)
+    assert len(records) == 6 and len(calls) == 5  # only the mirror of the move from 1e-5 is skipped
+    assert records[4].note == "" and "mirror image of local solve 3" in records[5].note
+    # the best point a little asymmetric (β off by 0.05 at one node): every move is solved
+    lopsided = start.beta.copy()
+    lopsided[np.argmax(problem.mesh.nodes[:, 0])] -= 0.05
+    from dataclasses import replace
+
+    run, calls = _fake_local_solves(start, lambda i, state: 1e-4)
+    _, records = polish(problem, settings, replace(start, beta=lopsided), local_solves=run, batch=1)
+    assert len(calls) == len(records) == 6
