@@ -113,7 +113,7 @@ def _coarse_problem(scenario: Scenario, problem):
         nodes = mesh.nodes
         # (clipped: the shape functions sum to 1 only to rounding)
         beta = np.clip(interpolate(problem.mesh, problem.beta_before, nodes), 0.0, 1.0)
-        U = interpolate(problem.mesh, problem.U_before.reshape(-1, 2), nodes)
+        U = interpolate(problem.mesh, problem.U_before.reshape(-1, problem.dim), nodes)
         return discretize(coarse, mesh=mesh, beta_before=beta, U_before=U), ""
     except (MeshError, ScenarioError) as exc:
         return None, f"the mesh of twice the element size does not fit the scenario ({exc})"
@@ -133,7 +133,7 @@ def solve(
     ``restart``: a checkpoint file (or loaded :class:`Checkpoint`) to continue from;
     ``checkpoint``: where to write the solver state after every outer iteration;
     ``progress``: called with each outer iteration's diagnostics;
-    ``beta_before`` ``(n,)``, ``U_before`` ``(n, 2)``: nodal fields replacing the
+    ``beta_before`` ``(n,)``, ``U_before`` ``(n, dim)``: nodal fields replacing the
     scenario's uniform damage and rigid velocity before the collision;
     ``on_start``: called once the problem is built and the checkpoint read, before solving.
     Raises :class:`~percussion.solver.SolverFailure` when the solver breaks down.
