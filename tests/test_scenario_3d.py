@@ -251,7 +251,7 @@ def test_a_3d_velocity_override_takes_3_vectors():
     s = load("falling-bar-3d", ["mesh.size=100"])
     assert (s.mesh.nx, s.mesh.ny, s.mesh.nz, s.mesh.divisions_3d(s.geometry.size)) == (None, None, None, (40, 2, 2))
     s = load("falling-bar-3d", ["mesh.nz=4"])
-    assert (s.mesh.nx, s.mesh.ny, s.mesh.nz, s.mesh.size) == (50, 2, 4, None)
+    assert (s.mesh.nx, s.mesh.ny, s.mesh.nz, s.mesh.size) == (100, 5, 4, None)
 
 
 def test_a_thick_rings_size_override_keeps_its_layers(tmp_path):
@@ -482,7 +482,7 @@ def test_coarser_halves_a_box_and_a_thick_ring():
     assert build_mesh(plain).n_cells * 8 == pytest.approx(build_mesh(from_dict(RING)).n_cells, rel=0.1)
 
 
-@pytest.mark.parametrize(("name", "cells", "touching"), [("falling-bar-3d", 200, [9, 9, 9]), ("corner-impact", 64, [5])])
+@pytest.mark.parametrize(("name", "cells", "touching"), [("falling-bar-3d", 2500, [30, 30, 30]), ("corner-impact", 64, [5])])
 def test_the_3d_builtins_parse_mesh_and_validate(name, cells, touching):
     assert name in builtin_names()
     s = load(name)
@@ -508,11 +508,12 @@ def test_the_3d_bar_is_the_2d_bar_extruded():
 def test_the_corner_impact_falls_along_the_floor_normal():
     s = load("corner-impact")
     n = np.asarray(s.obstacles[0].normal)
-    np.testing.assert_allclose(n, np.array([2.0, 3.0, 6.0]) / 7.0, rtol=1e-15)
+    np.testing.assert_allclose(n, np.array([-2.0, 6.0, -3.0]) / 7.0, rtol=1e-15)
     np.testing.assert_allclose(np.asarray(s.before.velocity), -14000.0 * n, rtol=1e-14)
     m = build_mesh(s)
-    heights = m.nodes @ n
+    heights = (m.nodes - [400.0, 0.0, 100.0]) @ n
     assert heights.min() == 0.0 and np.sum(heights == 0.0) == 1  # one corner on the floor, the brick above it
+    assert np.all(heights[np.any(m.nodes != [400.0, 0.0, 100.0], axis=1)] > 0.0)
 
 
 def test_a_3d_scenario_round_trips_through_toml(tmp_path):

@@ -92,7 +92,7 @@ def test_three_case_sweep_writes_three_folders_and_three_rows(three):
     data = json.loads((out / "sweep.json").read_text())
     assert [c["case"] for c in data["cases"]] == NAMES  # in the order of the values
     assert data["vary"] == {"before.velocity": ["[0,-1000]", "[0,-6250]", "[0,-12500]"]}
-    assert data["units"]["objective"] == "N*mm per mm of depth"
+    assert data["units"]["objective"] == "N*mm (per mm of depth in 2-D)"
     assert data["units"]["obstacle0_normal_velocity"] == "mm/s"
     assert (out / "regime_map.png").stat().st_size > 10_000
     # no attempt left behind, and a finished case holds no trace of having been one

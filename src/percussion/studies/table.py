@@ -6,7 +6,7 @@ varied values, its ``--set`` overrides, its resolved parameters, the run's exit 
 status and message, its wall time and the Dask worker that ran it. Every number of a
 row comes from the case's ``summary.json`` as written by the run (nothing is
 recomputed); the only derived columns are ``kinetic_energy_ratio`` (after / before) and,
-per obstacle ``i``, ``obstacle<i>_normal_velocity``: the area-weighted mean of the
+per obstacle ``i``, ``obstacle<i>_normal_velocity``: the area-weighted (3-D: volume-weighted) mean of the
 ``normal_velocity`` (mm/s, > 0 away from the obstacle) of the pieces that touch obstacle
 ``i`` (a piece that deforms has none and is left out of the mean) and
 ``obstacle<i>_motion``: the ``motion`` of those pieces (``rebounds``, ``stops on the
@@ -39,15 +39,16 @@ COLUMNS = {  # column: unit (after the varied keys)
     "exit_code": "",
     "message": "",
     "converged": "",
-    "objective": "N*mm per mm of depth",
+    "objective": "N*mm (per mm of depth in 2-D)",
     "kkt_residual": "1",
     "n_fragments": "1",
     "regime": "",
     "uncertain": "",
-    "kinetic_energy_before": "N*mm per mm of depth",
-    "kinetic_energy_after": "N*mm per mm of depth",
+    "kinetic_energy_before": "N*mm (per mm of depth in 2-D)",
+    "kinetic_energy_after": "N*mm (per mm of depth in 2-D)",
     "kinetic_energy_ratio": "1",
-    "damaged_area_fraction": "1",
+    "damaged_area_fraction": "1 (2-D)",
+    "damaged_volume_fraction": "1 (3-D)",
     "wall_time_s": "s",
     "solve_time_s": "s",
     "start": "",
@@ -104,9 +105,10 @@ def _obstacle_columns(summary: dict) -> dict[str, Any]:
     for i in range(n):
         pieces = [f for f in summary.get("fragments", []) if i in (f.get("touches_obstacles") or [])]
         rigid = [f for f in pieces if f.get("normal_velocity") is not None]
-        area = sum(f["area"] for f in rigid)
+        measure = [f["area"] if "area" in f else f["volume"] for f in rigid]
+        total = sum(measure)
         out[f"obstacle{i}_normal_velocity"] = (
-            sum(f["area"] * f["normal_velocity"] for f in rigid) / area if rigid and area > 0 else None
+            sum(a * f["normal_velocity"] for a, f in zip(measure, rigid)) / total if rigid and total > 0 else None
         )
         motions = list(dict.fromkeys(f.get("motion") for f in pieces if f.get("motion")))
         out[f"obstacle{i}_motion"] = "/".join(motions) if motions else None
@@ -150,7 +152,8 @@ def case_row(folder: str | Path, keys: Sequence[str]) -> dict | None:
             kinetic_energy_before=before,
             kinetic_energy_after=after,
             kinetic_energy_ratio=after / before if before else None,
-            damaged_area_fraction=summary["damaged_area_fraction"],
+            damaged_area_fraction=summary.get("damaged_area_fraction"),
+            damaged_volume_fraction=summary.get("damaged_volume_fraction"),
             solve_time_s=summary["wall_time_s"],
             start=summary.get("start"),
         )
