@@ -8,12 +8,9 @@ plane-strain field of the 2-D problem is a field of the 3-D one.
 """
 
 from dataclasses import replace
-from unittest import mock
 
 from conftest import make
-from percussion import discrete
 from percussion.discrete import discretize
-from percussion.mesh import validate_against_mesh
 from percussion.scenario.model import Before, Clamp, Geometry, Obstacle, Percussion
 
 
@@ -40,12 +37,5 @@ def prism_scenario(data, depth: float, **changes):
 
 
 def discretize3d(scenario, mesh, **kwargs):
-    """:func:`discretize` of a 3-D scenario. Where ``validate_against_mesh`` does not read
-    polygons yet (it raises a ``TypeError`` on the missing segment), it is skipped: the
-    tests here build valid scenarios, and the checks of the boundary are not theirs."""
-    try:
-        validate_against_mesh(scenario, mesh)
-    except TypeError:
-        with mock.patch.object(discrete, "validate_against_mesh", lambda *args: None):
-            return discretize(scenario, mesh=mesh, **kwargs)
+    """:func:`discretize` of a 3-D scenario on the given mesh (a prism)."""
     return discretize(scenario, mesh=mesh, **kwargs)

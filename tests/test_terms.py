@@ -368,7 +368,7 @@ def test_the_kkt_total_sees_each_of_its_parts(J, problem, fields):
 
 def fake_result(problem, U, beta, rng):
     """A :class:`Result` at an arbitrary state (multipliers drawn at random)."""
-    sc = scenario()
+    sc = scenario() if problem.dim == 2 else prism_scenario(scenario_data(), DEPTH)
     return Result(sc, problem, U, beta, Q, rng.standard_normal((problem.rule.n_points, problem.n_strain)),
                   rng.uniform(0, 1, problem.mesh.n_cells), rng.uniform(0, 1, problem.contact_nodes.size),
                   kkt={}, converged=False, iterations=0, conic_iterations=0, wall_time_s=0.0)
@@ -395,8 +395,6 @@ def test_the_energy_balance_is_the_sum_of_its_parts(J, problem, fields):
 
 
 def test_the_heat_is_the_sum_of_its_parts_and_of_the_terms(J, problem, fields):
-    if problem.dim == 3:  # until post.thermal is dimension-generic
-        pytest.skip("post.thermal assembles its node-cell weights for 4 Gauss points a cell only")
     U, beta = fields
     r = fake_result(problem, U, beta, np.random.default_rng(10))
     h = heat(r)
