@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from conftest import SMALL_BAR, check_invariants
+from conftest import SMALL_BAR, check_invariants, make
 from percussion import solve
 from percussion.discrete import discretize
 from percussion.mesh import HexMesh, build_mesh
@@ -34,16 +34,6 @@ BLOCK_3D = {
     "before": {"velocity": [0.0, -1000.0, 0.0]},
     "solver": {"q_path": [1.0], "tolerance": 1e-7, "max_iterations": 30, "starts": ["direct"], "moves": 0},
 }
-
-
-def scenario(base: dict, **changes):
-    data = copy.deepcopy(base)
-    for section, values in changes.items():
-        if isinstance(values, dict):
-            data.setdefault(section, {}).update(values)
-        else:
-            data[section] = values
-    return from_dict(data)
 
 
 def swept(segment, depth):
@@ -82,7 +72,7 @@ def test_block_resting_on_its_face_rebounds_or_stops(rho, lambda_s):
     """λ = 0, q = 1, μ and w large: the block moves rigidly; it rebounds at
     ``V (λs A − m)/(λs A + m)`` when ``λs A > m`` and stops otherwise, and ``J`` is
     ``m/2 (u + V)² + λs A/2 (u − V)²`` of that rigid motion."""
-    s = scenario(BLOCK_3D, material={"rho": rho}, obstacles=[{"polygon": FLOOR, "normal": [0, 1, 0], "lambda_s": lambda_s}])
+    s = make(BLOCK_3D, material={"rho": rho}, obstacles=[{"polygon": FLOOR, "normal": [0, 1, 0], "lambda_s": lambda_s}])
     r = solve(s)
     check_invariants(r)
     m, A, V = rho * 100.0 * 50.0 * 40.0, 100.0 * 40.0, 1000.0
@@ -125,7 +115,7 @@ def rigid_answer(problem):
 def test_oblique_rotating_impact_in_the_rigid_limit():
     """``U-`` a translation plus a rotation about a skew axis: the block leaves rigidly as
     the 6-unknown problem over rigid motions says, turning about all three axes."""
-    s = scenario(BLOCK_3D, material={"rho": 1e-4, "mu": 1e5},
+    s = make(BLOCK_3D, material={"rho": 1e-4, "mu": 1e5},
                  before={"velocity": [300.0, -1000.0, 200.0], "angular_velocity": [3.0, -2.0, 8.0]})
     r = solve(s)
     check_invariants(r)

@@ -23,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .cells import CellMesh
 from .quad import MeshError, _check_duplicates
 
 __all__ = ["HexMesh", "HEX_CORNERS", "HEX_FACES", "HEX_MIRROR", "box", "corner_jacobians"]
@@ -50,9 +51,10 @@ _SIGN = np.array([[1, 1, 1], [-1, 1, 1], [-1, -1, 1], [1, -1, 1], [1, 1, -1], [-
 
 
 @dataclass(frozen=True, eq=False)
-class HexMesh:
+class HexMesh(CellMesh):
     """Nodes ``(n_nodes, 3)`` and Q1 hexahedra ``(n_cells, 8)`` (VTK order); ``notes``:
-    what a run should tell about how the mesh was made."""
+    what a run should tell about how the mesh was made. The facets are the faces; the rest
+    of what it answers is :class:`~.cells.CellMesh`'s."""
 
     nodes: np.ndarray
     cells: np.ndarray
@@ -60,20 +62,9 @@ class HexMesh:
 
     dim = 3
 
-    def __post_init__(self) -> None:
-        nodes = np.ascontiguousarray(self.nodes, dtype=float)
-        cells = np.ascontiguousarray(self.cells, dtype=np.int64)
-        object.__setattr__(self, "nodes", nodes)
-        object.__setattr__(self, "cells", cells)
+    @staticmethod
+    def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
         _check(nodes, cells)
-
-    @property
-    def n_nodes(self) -> int:
-        return self.nodes.shape[0]
-
-    @property
-    def n_cells(self) -> int:
-        return self.cells.shape[0]
 
     @cached_property
     def cell_volumes(self) -> np.ndarray:
@@ -91,87 +82,20 @@ class HexMesh:
         return self.cell_volumes
 
     @cached_property
-    def cell_centroids(self) -> np.ndarray:
-        """Vertex means of the cells ``(n_cells, 3)``."""
-        return self.nodes[self.cells].mean(axis=1)
-
-    @cached_property
     def faces(self) -> np.ndarray:
         """Cell faces ``(n_cells, 6, 4)`` (:data:`HEX_FACES`), each counter-clockwise seen
         from outside its cell."""
         return self.cells[:, HEX_FACES]
 
-    @cached_property
-    def _face_keys(self) -> tuple[np.ndarray, np.ndarray]:
-        f = self.faces.reshape(-1, 4)
-        key = np.sort(f, axis=1)
-        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-        return inverse.ravel(), counts
-
-    @cached_property
-    def boundary_facet_index(self) -> np.ndarray:
-        """Flat indices ``6 c + k`` (cell ``c``, face ``k``) of the boundary faces."""
-        inverse, counts = self._face_keys
-        return np.flatnonzero(counts[inverse] == 1)
-
-    @cached_property
-    def boundary_facets(self) -> np.ndarray:
-        """Boundary faces ``(n_facets, 4)``, counter-clockwise seen from outside the body."""
-        return self.faces.reshape(-1, 4)[self.boundary_facet_index]
-
-    @cached_property
-    def boundary_nodes(self) -> np.ndarray:
-        return np.unique(self.boundary_facets)
-
-    @cached_property
-    def cell_neighbours(self) -> np.ndarray:
-        """Pairs ``(n_pairs, 2)`` of cells that share a face."""
-        key = np.sort(self.faces.reshape(-1, 4), axis=1)
-        order = np.lexsort(key.T[::-1])
-        ks = key[order]
-        same = np.all(ks[1:] == ks[:-1], axis=1)
-        return np.stack([order[:-1][same] // 6, order[1:][same] // 6], axis=1)
-
-    @cached_property
-    def unused_nodes(self) -> np.ndarray:
-        """Nodes (sorted indices) that no cell uses."""
-        used = np.zeros(self.n_nodes, dtype=bool)
-        used[self.cells] = True
-        return np.nonzero(~used)[0]
-
-    def components(self, selected: np.ndarray) -> tuple[np.ndarray, int]:
-        """Connected pieces, through shared faces, of the cells where ``selected (m,)`` is
-        true: ``(label (m,), n)`` with ``label`` −1 outside the selection and the pieces
-        numbered ``0..n−1`` by decreasing volume (ties: smallest cell index first)."""
-        from .quad import _components
-
-        return _components(self.n_cells, self.cell_neighbours, self.cell_volumes, selected)
-
-    @cached_property
-    def cell_pieces(self) -> np.ndarray:
-        """Piece number ``(n_cells,)`` of each cell (connected through shared faces)."""
-        return self.components(np.ones(self.n_cells, dtype=bool))[0]
-
-    @cached_property
-    def n_pieces(self) -> int:
-        """Number of pieces of the mesh that share no face (1 for a connected mesh)."""
-        return int(self.cell_pieces.max()) + 1
+    @property
+    def cell_facets(self) -> np.ndarray:
+        """The facets of the cells: their faces, outward by the right-hand rule."""
+        return self.faces
 
     @property
     def h(self) -> float:
         """Mean element size ``h̄ = (mean cell volume)^(1/3)``."""
         return float(np.cbrt(self.cell_volumes.mean()))
-
-    @property
-    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.nodes.min(axis=0), self.nodes.max(axis=0)
-
-    @property
-    def diameter(self) -> float:
-        """Length of the bounding box's diagonal."""
-        lo, hi = self.bounding_box
-        return float(np.linalg.norm(hi - lo))
-
 
 def _shape_gradients(xi: np.ndarray) -> np.ndarray:
     """``(k, 8, 3)`` reference gradients of the trilinear shape functions at ``xi (k, 3)``."""

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cells import CellMesh
 from .triangles import quadrangulate, signed_areas
 
 __all__ = ["MeshError", "QuadMesh", "rectangle", "from_arrays", "read"]
@@ -43,10 +44,11 @@ DEGENERATE = 1e-12  # a triangle of a mesh file with |area| below this × (its d
 
 
 @dataclass(frozen=True, eq=False)
-class QuadMesh:
+class QuadMesh(CellMesh):
     """Nodes ``(n_nodes, 2)`` and counter-clockwise Q1 cells ``(n_cells, 4)``; ``notes``:
     what a run should tell about how the mesh was made (e.g. triangles of a mesh file
-    split into quadrilaterals), passed on to its warnings."""
+    split into quadrilaterals), passed on to its warnings. The facets are the edges; the
+    rest of what it answers is :class:`~.cells.CellMesh`'s."""
 
     nodes: np.ndarray
     cells: np.ndarray
@@ -54,20 +56,9 @@ class QuadMesh:
 
     dim = 2
 
-    def __post_init__(self) -> None:
-        nodes = np.ascontiguousarray(self.nodes, dtype=float)
-        cells = np.ascontiguousarray(self.cells, dtype=np.int64)
-        object.__setattr__(self, "nodes", nodes)
-        object.__setattr__(self, "cells", cells)
+    @staticmethod
+    def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
         _check(nodes, cells)
-
-    @property
-    def n_nodes(self) -> int:
-        return self.nodes.shape[0]
-
-    @property
-    def n_cells(self) -> int:
-        return self.cells.shape[0]
 
     @cached_property
     def cell_areas(self) -> np.ndarray:
@@ -82,103 +73,20 @@ class QuadMesh:
         return self.cell_areas
 
     @cached_property
-    def cell_centroids(self) -> np.ndarray:
-        return self.nodes[self.cells].mean(axis=1)
-
-    @cached_property
     def edges(self) -> np.ndarray:
         """Cell edges ``(n_cells, 4, 2)``: edge ``i`` joins local nodes ``i`` and ``i+1``."""
         return np.stack([self.cells, np.roll(self.cells, -1, axis=1)], axis=2)
 
-    @cached_property
-    def boundary_facets(self) -> np.ndarray:
-        """Boundary edges ``(n_facets, 2)``, oriented with the body on their left."""
-        e = self.edges.reshape(-1, 2)
-        key = np.sort(e, axis=1)
-        _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-        return e[counts[inverse.ravel()] == 1]
-
-    @cached_property
-    def boundary_nodes(self) -> np.ndarray:
-        return np.unique(self.boundary_facets)
-
-    @cached_property
-    def cell_neighbours(self) -> np.ndarray:
-        """Pairs ``(n_pairs, 2)`` of cells that share an edge."""
-        e = self.edges.reshape(-1, 2)
-        key = np.sort(e, axis=1)
-        order = np.lexsort((key[:, 1], key[:, 0]))
-        ks = key[order]
-        same = np.all(ks[1:] == ks[:-1], axis=1)
-        first = order[:-1][same] // 4
-        second = order[1:][same] // 4
-        return np.stack([first, second], axis=1)
-
-    @cached_property
-    def unused_nodes(self) -> np.ndarray:
-        """Nodes (sorted indices) that no cell uses: allowed in a mesh, but they carry no
-        mass or stiffness, so a solver must leave them out (:func:`read` drops them)."""
-        used = np.zeros(self.n_nodes, dtype=bool)
-        used[self.cells] = True
-        return np.nonzero(~used)[0]
-
-    def components(self, selected: np.ndarray) -> tuple[np.ndarray, int]:
-        """Connected pieces, through shared edges, of the cells where ``selected (m,)`` is
-        true: ``(label (m,), n)`` with ``label`` −1 outside the selection and the pieces
-        numbered ``0..n−1`` by decreasing area (ties: smallest cell index first)."""
-        return _components(self.n_cells, self.cell_neighbours, self.cell_areas, selected)
-
-    @cached_property
-    def cell_pieces(self) -> np.ndarray:
-        """Piece number ``(n_cells,)`` of each cell, ``0 .. n_pieces - 1``: the connected
-        components of the cells through shared edges (by decreasing area)."""
-        return self.components(np.ones(self.n_cells, dtype=bool))[0]
-
-    @cached_property
-    def n_pieces(self) -> int:
-        """Number of pieces of the mesh that share no edge (1 for a connected mesh)."""
-        return int(self.cell_pieces.max()) + 1
+    @property
+    def cell_facets(self) -> np.ndarray:
+        """The facets of the cells: their edges, each with the body on its left (a boundary
+        edge runs counter-clockwise round the body)."""
+        return self.edges
 
     @property
     def h(self) -> float:
         """Mean element size ``h̄ = sqrt(mean cell area)``."""
         return float(np.sqrt(self.cell_areas.mean()))
-
-    @property
-    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.nodes.min(axis=0), self.nodes.max(axis=0)
-
-    @property
-    def diameter(self) -> float:
-        """Length of the bounding box's diagonal."""
-        lo, hi = self.bounding_box
-        return float(np.linalg.norm(hi - lo))
-
-
-def _components(n_cells: int, neighbours: np.ndarray, measures: np.ndarray, selected: np.ndarray) -> tuple[np.ndarray, int]:
-    """Connected pieces of the selected cells through the ``neighbours`` pairs, numbered by
-    decreasing measure (area or volume; ties: smallest cell index first)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    cells = np.flatnonzero(selected)
-    label = np.full(n_cells, -1, dtype=np.int64)
-    if cells.size == 0:
-        return label, 0
-    local = np.full(n_cells, -1, dtype=np.int64)
-    local[cells] = np.arange(cells.size)
-    a, b = local[neighbours[:, 0]], local[neighbours[:, 1]]
-    keep = (a >= 0) & (b >= 0)
-    graph = coo_matrix((np.ones(keep.sum()), (a[keep], b[keep])), shape=(cells.size, cells.size))
-    n, piece = connected_components(graph, directed=False)
-    measure = np.bincount(piece, measures[cells], minlength=n)
-    first = np.full(n, n_cells, dtype=np.int64)
-    np.minimum.at(first, piece, cells)
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.lexsort((first, -measure))] = np.arange(n)
-    label[cells] = rank[piece]
-    return label, int(n)
-
 
 def _check(nodes: np.ndarray, cells: np.ndarray) -> None:
     if nodes.ndim != 2 or nodes.shape[1] != 2:
