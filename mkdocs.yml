@@ -28,6 +28,8 @@ nav:
       - Overview: api/index.md
       - percussion.api: api/api.md
       - percussion.scenario: api/scenario.md
+      - percussion.mesh: api/mesh.md
+      - percussion.operators, discrete: api/discrete.md
       - percussion.functional: api/functional.md
       - percussion.solver: api/solver.md
       - percussion.post: api/post.md
