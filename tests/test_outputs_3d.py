@@ -12,7 +12,7 @@ import pytest
 
 from percussion import operators
 from percussion.mesh import box
-from percussion.mesh.hex import HEX_CORNERS, HexMesh, _shape_gradients
+from percussion.mesh.hex import HEX_CORNERS, HexMesh, trilinear_shape_functions
 from percussion.pieces import find_fragments, is_debris, rigid_fit, rigid_velocity
 from percussion.post.regime import classify, fragment_motions, polygon_distance
 from percussion.scenario.model import Obstacle
@@ -22,7 +22,7 @@ def _reference_hex_rule(mesh):
     """The 2×2×2 Gauss rule of Q1 hexahedra, written out here (weights ``det J``)."""
     g = HEX_CORNERS / np.sqrt(3.0)
     N = np.prod(1.0 + g[:, None, :] * HEX_CORNERS[None, :, :], axis=2) / 8.0  # (8 points, 8 nodes)
-    dN = _shape_gradients(g)
+    dN = trilinear_shape_functions(g)[1]
     X = mesh.nodes[mesh.cells]
     J = np.einsum("cai,gaj->cgij", X, dN)
     grad = np.einsum("gaj,cgji->cgai", dN, np.linalg.inv(J))

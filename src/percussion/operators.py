@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh.hex import HEX_CORNERS
+from .mesh.hex import HEX_CORNERS, trilinear_shape_functions
 
 __all__ = [
     "Element",
@@ -66,19 +66,6 @@ def _quad_shape_functions(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     N = 0.25 * s * t
     dN = np.stack([0.25 * _QUAD_CORNERS[None, :, 0] * t, 0.25 * _QUAD_CORNERS[None, :, 1] * s], axis=-1)
     return N, dN  # (k, 4), (k, 4, 2)
-
-
-def _hex_shape_functions(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``N_a = (1+ξ ξ_a)(1+η η_a)(1+ζ ζ_a)/8`` at ``xi (k, 3)`` and their gradients."""
-    f = 1.0 + xi[:, None, :] * HEX_CORNERS[None, :, :]  # (k, 8, 3) the three factors
-    d = 0.125 * HEX_CORNERS[None, :, :]
-    N = 0.125 * f[..., 0] * f[..., 1] * f[..., 2]
-    dN = np.stack(
-        [d[..., 0] * f[..., 1] * f[..., 2], f[..., 0] * d[..., 1] * f[..., 2], f[..., 0] * f[..., 1] * d[..., 2]],
-        axis=-1,
-    )
-    return N, dN  # (k, 8), (k, 8, 3)
-
 
 @dataclass(frozen=True, eq=False)
 class FacetElement:
@@ -162,7 +149,7 @@ class Element:
     def shape_functions(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Shape functions ``N (k, n_nodes)`` at reference points ``xi (k, dim)`` and their
         reference gradients ``dN (k, n_nodes, dim)``."""
-        return _quad_shape_functions(xi) if self.dim == 2 else _hex_shape_functions(xi)
+        return _quad_shape_functions(xi) if self.dim == 2 else trilinear_shape_functions(xi)
 
 
 #: the 2-node straight segment (the quadrilateral's edge), integrated in closed form

@@ -6,7 +6,7 @@ the cell that holds it and the reference coordinates ``(ξ, η)`` there (the bil
 ``u(x) = Σ_a N_a(ξ, η) u_a`` with the shape functions of
 :func:`percussion.operators.shape_functions`. On a hexahedral mesh the same with the
 trilinear map ``x(ξ, η, ζ) = Σ_a N_a x_a`` and the eight shape functions
-``N_a = (1 + ξ ξ_a)(1 + η η_a)(1 + ζ ζ_a)/8`` (:func:`trilinear`). A point outside every
+``N_a = (1 + ξ ξ_a)(1 + η η_a)(1 + ζ ζ_a)/8`` (:func:`~percussion.mesh.hex.trilinear_shape_functions`). A point outside every
 cell (the nodes of a
 finer mesh on a curved boundary lie outside the coarser polygon) takes the value at the
 nearest point of the cell it is closest to in reference coordinates (``ξ, η`` clamped to
@@ -21,30 +21,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .mesh import QuadMesh
-from .mesh.hex import HEX_CORNERS
+from .mesh.hex import trilinear_shape_functions as trilinear
 from .operators import shape_functions
 
-__all__ = ["interpolate", "locate", "trilinear"]
+__all__ = ["interpolate", "locate"]
 
 _NEWTON_ITERATIONS = 12
 
-
-def trilinear(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Trilinear shape functions ``N_a = Π_i (1 + ξ_i ξ_{a,i}) / 8`` at reference points
-    ``xi (k, 3)`` of ``[−1, 1]³`` and their gradients: ``N (k, 8)``, ``dN (k, 8, 3)``;
-    local node ``a`` is the corner :data:`~percussion.mesh.hex.HEX_CORNERS` ``[a]`` (VTK order)."""
-    f = 1.0 + xi[:, None, :] * HEX_CORNERS[None, :, :]  # (k, 8, 3): the three factors
-    N = np.prod(f, axis=2) / 8.0
-    c = HEX_CORNERS[None, :, :] / 8.0
-    dN = np.stack(
-        [c[..., 0] * f[..., 1] * f[..., 2], f[..., 0] * c[..., 1] * f[..., 2], f[..., 0] * f[..., 1] * c[..., 2]], axis=-1
-    )
-    return N, dN
-
-
-def _shape(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The Q1 shape functions of the reference square (``xi (k, 2)``) or cube (``(k, 3)``)."""
-    return trilinear(xi) if xi.shape[1] == 3 else shape_functions(xi)
 
 
 def locate(mesh: QuadMesh, points: np.ndarray, clamp: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +66,7 @@ def interpolate(mesh: QuadMesh, values: np.ndarray, points: np.ndarray) -> np.nd
     if values.shape[0] != mesh.n_nodes:
         raise ValueError(f"values must have one row per node ({mesh.n_nodes}), got {values.shape}")
     cell, xi = locate(mesh, points)
-    N, _ = _shape(xi)  # (p, 4) or (p, 8)
+    N, _ = shape_functions(xi)  # (p, 4) or (p, 8)
     return np.einsum("pa,pa...->p...", N, values[mesh.cells[cell]])
 
 

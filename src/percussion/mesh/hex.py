@@ -72,7 +72,7 @@ class HexMesh(CellMesh):
         trilinear map (``det J`` is at most quadratic in each reference coordinate)."""
         g = 1.0 / np.sqrt(3.0)
         points = HEX_CORNERS * g
-        dN = _shape_gradients(points)  # (8 pts, 8 nodes, 3)
+        dN = trilinear_shape_functions(points)[1]  # (8 pts, 8 nodes, 3)
         J = np.einsum("cai,gaj->cgij", self.nodes[self.cells], dN)
         return np.linalg.det(J).sum(axis=1)
 
@@ -97,15 +97,18 @@ class HexMesh(CellMesh):
         """Mean element size ``h̄ = (mean cell volume)^(1/3)``."""
         return float(np.cbrt(self.cell_volumes.mean()))
 
-def _shape_gradients(xi: np.ndarray) -> np.ndarray:
-    """``(k, 8, 3)`` reference gradients of the trilinear shape functions at ``xi (k, 3)``."""
+def trilinear_shape_functions(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The trilinear shape functions ``N_a = (1+ξ ξ_a)(1+η η_a)(1+ζ ζ_a)/8`` at reference
+    points ``xi (k, 3)`` of ``[−1, 1]³`` and their ``(ξ, η, ζ)``-gradients: ``N (k, 8)``,
+    ``dN (k, 8, 3)``; local node ``a`` is the corner :data:`HEX_CORNERS` ``[a]``."""
     f = 1.0 + xi[:, None, :] * HEX_CORNERS[None, :, :]  # (k, 8, 3) the three factors
     d = 0.125 * HEX_CORNERS[None, :, :]
-    return np.stack(
+    N = 0.125 * f[..., 0] * f[..., 1] * f[..., 2]
+    dN = np.stack(
         [d[..., 0] * f[..., 1] * f[..., 2], f[..., 0] * d[..., 1] * f[..., 2], f[..., 0] * f[..., 1] * d[..., 2]],
         axis=-1,
     )
-
+    return N, dN
 
 def corner_jacobians(nodes: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """``(m, 8)`` Jacobian determinants of the trilinear map at the eight corners: the

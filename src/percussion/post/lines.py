@@ -23,7 +23,8 @@ import numpy as np
 
 from ..mesh import QuadMesh
 from ..operators import shape_functions
-from ..transfer import locate, trilinear
+from ..mesh.hex import trilinear_shape_functions as trilinear
+from ..transfer import locate
 
 __all__ = ["default_heights", "mid_depth", "sample_lines", "lines_csv_text", "column_names"]
 
