@@ -65,15 +65,17 @@ def _state_from_result(scenario: Scenario, mesh, path: Path, beta_before, U_befo
         detail = detail if isinstance(exc, SystemExit) else f"{exc}" + (f" ({detail})" if detail else "")
         raise ScenarioError(f"{where}: cannot read the earlier result: {detail or 'meshio gave up on it'}") from None
     same = (
-        earlier.n_nodes == mesh.n_nodes
+        earlier.dim == mesh.dim
+        and earlier.n_nodes == mesh.n_nodes
         and earlier.n_cells == mesh.n_cells
         and np.array_equal(earlier.cells, mesh.cells)
         and np.allclose(earlier.nodes, mesh.nodes, rtol=0.0, atol=1e-9 * float(np.ptp(mesh.nodes, axis=0).max()))
     )
     if not same:
+        dims = ("", "") if earlier.dim == mesh.dim else (f"{earlier.dim}-D, ", f"{mesh.dim}-D, ")
         raise ScenarioError(
-            f"{where}: the earlier result's mesh ({earlier.n_nodes} nodes, {earlier.n_cells} cells) "
-            f"is not this scenario's mesh ({mesh.n_nodes} nodes, {mesh.n_cells} cells)"
+            f"{where}: the earlier result's mesh ({dims[0]}{earlier.n_nodes} nodes, {earlier.n_cells} cells) "
+            f"is not this scenario's mesh ({dims[1]}{mesh.n_nodes} nodes, {mesh.n_cells} cells)"
         )
     for name in ("beta_plus",) + (("U_plus",) if scenario.before.from_velocity else ()):
         if name not in points:

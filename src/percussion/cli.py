@@ -182,6 +182,7 @@ def _calibrate_parser(sub) -> None:
         "calibrate", help="search the falling bar's parameters for the paper's sequence (Optuna, Dask)",
         description=_CALIBRATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    ca.add_argument("scenario", nargs="?", help=argparse.SUPPRESS)  # none: refused with the reason
     ca.add_argument("--trials", type=int, default=50, metavar="N",
                     help="completed trials the study should hold (default 50)")
     ca.add_argument("--workers", type=int, metavar="N",
@@ -201,12 +202,32 @@ def _calibrate_parser(sub) -> None:
     ca.add_argument("--quiet", action="store_true", help="no line per trial on stderr")
 
 
+def _no_scenario_to_calibrate(name: str) -> str:
+    """Why ``calibrate NAME`` is refused: the study is that of the paper's 2-D bars; a 3-D
+    scenario is named as such."""
+    from .scenario import ScenarioError, load
+
+    try:
+        sc = load(name)
+        dims = {sc.geometry.dim} | {item.dim for item in (*sc.obstacles, *sc.clamped, *sc.percussions)}
+    except (ScenarioError, OSError):
+        dims = set()
+    study = ("calibrate takes no scenario: it searches the parameters of the paper's 2-D falling bars (falling-bar "
+             "and falling-bar-light) against the paper's claims (docs/paper-claims.md)")
+    if 3 in dims:
+        return f"{study}, which are about those 2-D bars only: {name!r} is 3-D and has none to be scored by; " \
+               f"run or sweep it instead"
+    return f"{study}; give no scenario ({name!r})"
+
+
 def _calibrate(args) -> int:
     say = None if args.quiet else (lambda text: print(f"percussion: {text}", file=sys.stderr, flush=True))
     from .studies.calibrate import DEFAULT_SETS, CalibrateError, calibrate
 
     kwargs = {}
     try:
+        if args.scenario is not None:
+            raise CalibrateError(_no_scenario_to_calibrate(args.scenario))
         if args.velocities is not None:
             try:
                 v = [float(x) for x in args.velocities.split(",") if x.strip()]

@@ -51,6 +51,7 @@ __all__ = [
     "camera",
     "visible_faces",
     "section",
+    "surface_patches",
     "plot_surface",
     "plot_surface_damage",
     "plot_surface_pieces",
@@ -244,6 +245,26 @@ def _draw_outlines(ax, view: np.ndarray, outlines) -> list:
     return handles
 
 
+def surface_patches(mesh, direction, colours, mappable=None) -> tuple[list[np.ndarray] | np.ndarray, np.ndarray]:
+    """What :func:`plot_surface` draws of the outer surface of ``mesh`` seen from
+    ``direction``: ``(polygons, rgba)``, the polygons in the picture's plane
+    (:func:`camera`'s ``right``, ``up``), far ones first (the painter's order), and their
+    shaded colours. ``colours``: an RGBA colour per row of ``mesh.boundary_facets``, or,
+    with ``mappable``, a nodal field ``(n_nodes,)`` drawn by :func:`corner_patches`."""
+    view = camera(direction)
+    faces = mesh.boundary_facets
+    shown = visible_faces(mesh, direction)
+    corners = mesh.nodes[faces[shown]]  # (k, 4, 3)
+    order = np.argsort(corners.mean(axis=1) @ view[2], kind="stable")  # far first: the painter's order
+    shown, corners = shown[order], corners[order]
+    normals = _face_normals(mesh, faces[shown])
+    flat = corners @ view[:2].T  # (k, 4, 2)
+    if mappable is not None:
+        polygons, vals = corner_patches(list(flat), list(np.asarray(colours)[faces[shown]]))
+        return polygons, _shade(mappable.to_rgba(vals), np.repeat(normals, 4, axis=0), direction)
+    return flat, _shade(np.asarray(colours)[shown], normals, direction)
+
+
 def plot_surface(path: str | Path, mesh, face_colours, title: str, direction=None,
                  mappable=None, label: str = "", outlines=(), legend: list | None = None) -> Path:
     """The outer surface of ``mesh`` seen from ``direction`` (default
@@ -267,19 +288,7 @@ def plot_surface(path: str | Path, mesh, face_colours, title: str, direction=Non
         colours = to_rgba_array(face_colours)
         if colours.shape != (len(faces), 4):
             raise ValueError(f"face_colours must have one colour per boundary face ({len(faces)}), got {colours.shape}")
-    shown = visible_faces(mesh, direction)
-    corners = mesh.nodes[faces[shown]]  # (k, 4, 3)
-    order = np.argsort(corners.mean(axis=1) @ view[2], kind="stable")  # far first: the painter's order
-    shown, corners = shown[order], corners[order]
-    normals = _face_normals(mesh, faces[shown])
-    flat = corners @ view[:2].T  # (k, 4, 2)
-    if nodal:
-        polygons, vals = corner_patches(list(flat), list(values[faces[shown]]))
-        rgba = mappable.to_rgba(vals)
-        shaded = _shade(rgba, np.repeat(normals, 4, axis=0), direction)
-    else:
-        polygons = flat
-        shaded = _shade(colours[shown], normals, direction)
+    polygons, shaded = surface_patches(mesh, direction, values if nodal else colours, mappable if nodal else None)
     handles = list(legend or [])
     rows = -(-len(handles) // 2) if len(handles) > 2 else len(handles)
     fig, ax = _surface_axes(mesh, f"{title} — seen from {_shown(direction)}", view, rows, mappable is not None)

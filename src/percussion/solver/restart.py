@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from ..discrete import DiscreteProblem
 from ..functional import objective
 from ..scenario.settings import SolverSettings
@@ -31,10 +33,16 @@ def resume(restart: Checkpoint, problem: DiscreteProblem, settings: SolverSettin
     states to go on from, for a run restarted from ``restart`` with the scenario
     ``scenario`` (``to_dict`` form) on the mesh of fingerprint ``fingerprint``.
     Raises :class:`CheckpointError` where the checkpoint is for another mesh."""
-    saved = [st.U for st in restart.running.values()] + [r["U"] for r in restart.finished.values()]
-    for U in saved:
+    saved = [(st.U, st.beta) for st in restart.running.values()]
+    saved += [(r["U"], r["beta"]) for r in restart.finished.values()]
+    for U, beta in saved:  # a nodal β and dim velocity components per node
         if U.shape != problem.U_before.shape:
-            raise CheckpointError(f"the checkpoint is for {U.size // 2} nodes, the mesh has {problem.n_nodes}")
+            n, dim = np.size(beta), problem.mesh.dim
+            saved_dim = U.size // max(n, 1)
+            if saved_dim == dim:
+                raise CheckpointError(f"the checkpoint is for {n} nodes, the mesh has {problem.n_nodes}")
+            raise CheckpointError(f"the checkpoint is for a {saved_dim}-D mesh of {n} nodes, the scenario's mesh is "
+                                  f"{dim}-D ({problem.n_nodes} nodes)")
     if restart.mesh is not None and restart.mesh != fingerprint:
         raise CheckpointError("the checkpoint was written for another mesh (same number of nodes, other nodes or cells)")
     if _normalized(restart.scenario) == _normalized(scenario):

@@ -4,7 +4,10 @@
   case's ``result.vtu``), stacked top to bottom in increasing order of the value (a
   number by its value, an array such as a velocity by its length), like the paper's
   Fig. 2 and Fig. 8; beside each, the value on the left and the number of pieces and the
-  regime on the right (a failed case: its message).
+  regime on the right (a failed case: its message). A 3-D body shows its outer surface
+  as ``damage.png`` does (:func:`percussion.output.plots3d.surface_patches`), every case
+  seen from the direction of the first one's
+  (:func:`~percussion.output.plots3d.view_direction`), named in the title.
 * Two varied keys: a **grid**, the first key along x and the second along y, each cell
   coloured by the regime and annotated with the number of pieces (``×`` failed, ``nc``
   not converged).
@@ -20,14 +23,18 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import ListedColormap
+from matplotlib.cm import ScalarMappable
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.tri import Triangulation
 
 from ..output.files import atomic_path
 from ..output.plots import DAMAGE_LABEL
+from ..output.plots3d import _shown, camera, surface_patches, view_direction
 from ..output.vtu import read_vtu
 from .table import DONE_STATUSES
 
@@ -108,7 +115,13 @@ def strip_figure(out: str | Path, rows: Sequence[dict], key: str, title: str) ->
             except (OSError, ValueError, KeyError) as exc:
                 r = {**r, "status": "failed", "message": f"result.vtu cannot be read: {exc}"}
         fields.append((r, field))
-    shapes = [f[0].nodes for _, f in fields if f is not None]
+    meshes = [f[0] for _, f in fields if f is not None]
+    direction = view = None
+    if meshes and meshes[0].dim == 3:  # the outer surfaces, all seen from the first one's direction
+        direction = view_direction(meshes[0])
+        view = camera(direction)
+        title += f" (outer surface seen from {_shown(direction)})"
+    shapes = [m.nodes if view is None else m.nodes @ view[:2].T for m in meshes]
     lo = np.min([s.min(axis=0) for s in shapes], axis=0) if shapes else np.zeros(2)
     hi = np.max([s.max(axis=0) for s in shapes], axis=0) if shapes else np.ones(2)
     aspect = float((hi[0] - lo[0]) / max(hi[1] - lo[1], 1e-12))
@@ -137,9 +150,14 @@ def strip_figure(out: str | Path, rows: Sequence[dict], key: str, title: str) ->
                     ha="left", va="center", fontsize=8, wrap=True)
             continue
         mesh, beta = field
-        c = mesh.cells
-        tri = Triangulation(mesh.nodes[:, 0], mesh.nodes[:, 1], np.concatenate([c[:, [0, 1, 2]], c[:, [0, 2, 3]]]))
-        mappable = ax.tripcolor(tri, beta, shading="gouraud", cmap="RdYlBu", vmin=0.0, vmax=1.0)
+        if mesh.dim == 3:
+            mappable = ScalarMappable(Normalize(0.0, 1.0), colormaps["RdYlBu"])
+            polygons, rgba = surface_patches(mesh, direction, np.clip(beta, 0.0, 1.0), mappable)
+            ax.add_collection(PolyCollection(polygons, facecolors=rgba, edgecolors=rgba, linewidths=0.3))
+        else:
+            c = mesh.cells
+            tri = Triangulation(mesh.nodes[:, 0], mesh.nodes[:, 1], np.concatenate([c[:, [0, 1, 2]], c[:, [0, 2, 3]]]))
+            mappable = ax.tripcolor(tri, beta, shading="gouraud", cmap="RdYlBu", vmin=0.0, vmax=1.0)
         nc = ("" if r.get("converged") else ", not converged") + (", count uncertain" if r.get("uncertain") else "")
         ax.text(1.02, 0.5, f"{r.get('n_fragments')} piece(s), {r.get('regime')}{nc}", transform=ax.transAxes,
                 ha="left", va="center", fontsize=9)
