@@ -390,6 +390,17 @@ def test_thick_ring_runs_end_to_end(tmp_path, capsys):
     assert mesh.dim == 3 and points["U_plus"].shape == (mesh.n_nodes, 3) and "T_plus" in cells
     assert s["kinetic_energy_before"] == pytest.approx(0.5 * 3e-6 * mesh.cell_volumes.sum() * 25000.0**2, rel=1e-12)
     assert 0.0 <= s["damaged_volume_fraction"] <= 1.0 and "damaged_area_fraction" not in s
+    # a second collision from this result: the damage and the temperature carry over
+    second = RING_TOML.replace("[before]\n", '[before]\nfrom = "out/result.vtu"\n')
+    code, err = run_cli(["run", write_scenario(tmp_path, second, "second.toml"), "--out", tmp_path / "two", "--quiet"],
+                        capsys)
+    assert code == 0, err
+    _, points2, cells2 = read_vtu(tmp_path / "two" / "result.vtu")
+    np.testing.assert_array_equal(points2["beta_before"], np.clip(points["beta_plus"], 0.0, 1.0))
+    assert np.all(points2["beta_plus"] <= points["beta_plus"])
+    t2 = json.loads((tmp_path / "two" / "summary.json").read_text())["thermal"]
+    assert t2["T_before"]["max"] == pytest.approx(float(cells["T_plus"].max()), rel=1e-12)
+    assert np.all(cells2["T_plus"] >= cells["T_plus"] - 1e-9)  # the heat of the second one adds to it
 
 
 @pytest.mark.slow
