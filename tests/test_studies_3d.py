@@ -4,7 +4,7 @@ line, exit 2), ``calibrate``'s refusal, restart from a checkpoint, successive co
 end, and a sweep of ``falling-bar-3d`` over two speeds with its table and regime strip.
 
 The small body is the falling bar's 4000 × 200 × 200 mm box on three pads across its
-width (the supports of conftest's bar swept over the width), 20 × 2 × 1 hexahedra.
+width (the supports of conftest's BAR_OBSTACLES_TOML swept over the width), 20 × 2 × 1 hexahedra.
 """
 
 from __future__ import annotations
@@ -118,7 +118,8 @@ BAD_3D = [
     pytest.param(
         [(f"polygon = {json.dumps(pad(0.0, 200.0))}\nnormal = [0.0, 1.0, 0.0]",
           "segment = [[0.0, 0.0], [200.0, 0.0]]\nnormal = [0.0, 1.0]")],
-        ["obstacles[0].segment", "is a 2-D segment, but the scenario is 3-D", "obstacles[0].polygon = [[x, y, z], ...]"],
+        ["obstacles[0].segment", "is a 2-D segment, but the scenario is 3-D",
+         "obstacles[0].polygon = [[x, y, z], ...]"],
         id="2-D segment in a box",
     ),
     pytest.param(
