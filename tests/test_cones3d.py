@@ -258,10 +258,10 @@ def test_auto_is_pardiso_at_any_size_in_3d():
 # ------------------------------------------------------------------ 3-D velocity steps of the solver
 
 
-@pytest.fixture(scope="module")
-def box_step():
+def box_velocity_step():
     """The velocity step of the box of ``tests/test_hex.py`` (4 × 2 × 3 hexahedra, damage
-    0.91, an obstacle face, a clamp of ``z``, a percussion face, a rigid motion before)."""
+    0.91, an obstacle face, a clamp of ``z``, a percussion face, a rigid motion before):
+    ``(problem, step)``."""
     from test_hex import DIVISIONS, L3, box_scenario
 
     from hex_cases import discretize3d
@@ -269,6 +269,12 @@ def box_step():
 
     p = discretize3d(box_scenario(damage=0.91), box(L3, DIVISIONS))
     return p, VelocityStep(p, 1.01)
+
+
+@pytest.fixture(scope="module")
+def box_step():
+    """:func:`box_velocity_step`, once for the module."""
+    return box_velocity_step()
 
 
 @pytest.mark.parametrize("kernels", ["numpy", "numba"])

@@ -50,7 +50,7 @@ import numpy as np
 import pytest
 
 from conftest import SMALL_BAR, drawn_damage_and_tangent, make
-from test_cones3d import random_cone_qp
+from test_cones3d import box_velocity_step, random_cone_qp
 from percussion.discrete import discretize
 from percussion.scenario import InteriorPointSettings, ScenarioError
 from percussion.solver import kernel_sets
@@ -183,13 +183,17 @@ SLAB = make(
 @pytest.mark.parametrize(
     "case, numba",
     [("bar", NumbaKernels), ("slab", NumbaKernels), ("bar", NumbaKernelsGeneral), ("slab", NumbaKernelsGeneral),
-     ("hex", NumbaKernelsGeneral), ("hex-chunked", NumbaKernelsGeneral)],
+     ("hex", NumbaKernelsGeneral), ("hex-chunked", NumbaKernelsGeneral), ("hex-mesh", NumbaKernelsGeneral)],
 )
 def test_cell_blocks_match_numpy(case, numba, monkeypatch):
     """The values of the reduced matrix (cell blocks, node blocks, clamped rows), both ways:
-    on 2-D problems (8×8 cell blocks, 2×2 node blocks) and on a random one of the 3-D
-    shapes (24×24, 3×3; numpy forms those blocks by chunks of cells: 3 and 1 here)."""
-    if case.startswith("hex"):
+    on 2-D problems (8×8 cell blocks, 2×2 node blocks), on a random one of the 3-D
+    shapes (24×24, 3×3, every entry of ``E_g`` nonzero; numpy forms those blocks by
+    chunks of cells: 3 and 1 here) and on the velocity step of a hexahedral box (``E_g``
+    with the zeros of a strain rate, which the general kernel skips)."""
+    if case == "hex-mesh":
+        qp = box_velocity_step()[1].qp
+    elif case.startswith("hex"):
         if case == "hex-chunked":
             monkeypatch.setattr(kernel_sets, "_CHUNK", 3)
         qp = random_cone_qp(6)[0]
@@ -207,6 +211,27 @@ def test_cell_blocks_match_numpy(case, numba, monkeypatch):
     assert np.count_nonzero(ref) > solver.system.n  # the blocks are there
     if case != "slab":  # contact nodes: their blocks are there
         assert solver.system.pos_node.size and np.all(ref[solver.system.pos_node[solver.system.pos_node >= 0]] != 0)
+
+
+def test_strain_columns_of_a_hexahedron():
+    """The dofs each 3-D strain-rate component reads on a hexahedral mesh (dof
+    ``3 node + component``): ``Exx`` the 8 ``x`` dofs, ``Eyy`` the ``y``, ``Ezz`` the
+    ``z``, ``√2 Eyz`` the ``y`` and ``z`` ones, ``√2 Exz`` ``x`` and ``z``, ``√2 Exy``
+    ``x`` and ``y``; a random block reads every dof."""
+    from percussion.solver.kernels_general import strain_columns
+
+    count, cols = strain_columns(box_velocity_step()[1].qp.E_local)
+    x, y, z = np.arange(0, 24, 3), np.arange(1, 24, 3), np.arange(2, 24, 3)
+    expected = [x, y, z, np.sort(np.r_[y, z]), np.sort(np.r_[x, z]), np.sort(np.r_[x, y])]
+    assert count.tolist() == [8, 8, 8, 16, 16, 16]
+    for k, e in enumerate(expected):
+        assert cols[k, :count[k]].tolist() == e.tolist()
+    count, _ = strain_columns(random_cone_qp(6)[0].E_local)
+    assert count.tolist() == [24] * 6
+    E = np.zeros((2, 1, 2, 4))  # a column read in one cell only is read
+    E[0, 0, 0, 1] = E[1, 0, 0, 3] = E[1, 0, 1, 0] = 1.0
+    count, cols = strain_columns(E)
+    assert count.tolist() == [2, 1] and cols[0, :2].tolist() == [1, 3] and cols[1, 0] == 0
 
 
 @pytest.mark.parametrize(
@@ -320,7 +345,7 @@ from percussion.solver.interior_point import ConeQPSolver
 from percussion.solver.kernel_sets import preload_kernels
 from test_cones3d import random_cone_qp
 
-names = [n for n in kernels_general.__all__ if n not in ("NumbaKernelsGeneral", "warm_up_general")]
+names = [n for n in kernels_general.__all__ if n not in ("NumbaKernelsGeneral", "strain_columns", "warm_up_general")]
 preload_kernels(InteriorPointSettings(), 7)
 before = {n: len(getattr(kernels_general, n).signatures) for n in names}
 qp, a, b = random_cone_qp(0)

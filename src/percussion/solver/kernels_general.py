@@ -44,6 +44,7 @@ __all__ = [
     "recover_general",
     "reduce_rhs_general",
     "restore_stationarity_general",
+    "strain_columns",
     "warm_up_general",
 ]
 
@@ -344,42 +345,59 @@ def restore_stationarity_general(s, z, a, b, q, margin):
 # ---------------------------------------------------------------- kernels over cells
 
 
+def strain_columns(E_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The local dofs each strain component reads: ``(count, columns)``, ``columns[k, :count[k]]``
+    the dofs ``j`` (ascending) where ``E_local[c, g, k, j] ≠ 0`` for some cell ``c`` and
+    point ``g`` (a hexahedron's ``Exx`` reads the 8 ``x`` dofs, ``√2 Eyz`` the 16 ``y`` and
+    ``z`` dofs: 72 of the 144 entries of ``E_g``)."""
+    used = (E_local != 0).any(axis=(0, 1))
+    count = used.sum(axis=1).astype(np.int64)
+    columns = np.zeros(used.shape, dtype=np.int64)
+    for k, row in enumerate(used):
+        columns[k, :count[k]] = np.flatnonzero(row)
+    return count, columns
+
+
 @_jit
-def assemble_general(data, pos_pair, pos_node, E_local, w, eta, c_rank, D, G_cell, G_node):
+def assemble_general(data, pos_pair, pos_node, E_local, n_cols, cols, w, eta, c_rank, D, G_cell, G_node):
     """:func:`.kernels.assemble` for cells of any number ``n_gauss`` of points, ``k`` of
     dofs and strain components ``n_s``: adds every cell's block
     ``K_c = Bᵀ diag(ω) B + D_c G_c G_cᵀ`` (``B`` the ``n_gauss (n_s + 1)`` rows
     ``[E_g; w̄1_gᵀE_g]_g``, ``ω = (η⁻², …, η⁻², c)_g``) and every contact node's
-    ``D_j G_j G_jᵀ`` to ``data`` at ``pos_pair``, ``pos_node`` (``−1``: not assembled)."""
+    ``D_j G_j G_jᵀ`` to ``data`` at ``pos_pair``, ``pos_node`` (``−1``: not assembled).
+
+    ``K_c = Σ_r ω_r B_rᵀ B_r`` is summed as rank-one updates in the order of the rows
+    ``r``; the update of row ``k`` of ``E_g`` runs over the rows ``i`` of ``K_c`` in
+    ``cols[k, :n_cols[k]]`` only (:func:`strain_columns`), since the others are
+    ``0 · B_r`` (exact zeros: the sums, and so the blocks, are those of all the rows)."""
     m, n_gauss, n_s, nd = E_local.shape
-    nr = n_gauss * (n_s + 1)
-    B, WB = np.empty((nr, nd)), np.empty((nr, nd))
     K = np.empty((nd, nd))
+    ew = np.empty(nd)
     for c in range(m):
+        # rank-one updates, each along a whole row j of K: independent along j, so the
+        # compiler vectorizes them (a triangular j range runs 3× slower)
+        K[:] = 0.0
         for gl in range(n_gauss):
             g = n_gauss * c + gl
             ie = 1.0 / (eta[g] * eta[g])
-            r0 = (n_s + 1) * gl
+            w_k = w[1, g]
             for j in range(nd):
-                e = E_local[c, gl, 0, j]
-                B[r0, j] = e
-                WB[r0, j] = ie * e
-                ew = w[1, g] * e
-                for k in range(1, n_s):
-                    e = E_local[c, gl, k, j]
-                    B[r0 + k, j] = e
-                    WB[r0 + k, j] = ie * e
-                    ew += w[k + 1, g] * e
-                B[r0 + n_s, j] = ew
-                WB[r0 + n_s, j] = c_rank[g] * ew
-        # K = Σ_r WB[r]ᵀ B[r] as rank-one updates: independent along j, so the compiler
-        # vectorizes them (the whole square: a triangular j range runs 3× slower)
-        K[:] = 0.0
-        for r in range(nr):
+                ew[j] = w_k * E_local[c, gl, 0, j]
+            for k in range(n_s):
+                if k > 0:
+                    w_k = w[k + 1, g]
+                    for j in range(nd):
+                        ew[j] += w_k * E_local[c, gl, k, j]
+                for ii in range(n_cols[k]):
+                    i = cols[k, ii]
+                    wi = ie * E_local[c, gl, k, i]
+                    for j in range(nd):
+                        K[i, j] += wi * E_local[c, gl, k, j]
+            cg = c_rank[g]
             for i in range(nd):
-                wi = WB[r, i]
+                wi = cg * ew[i]
                 for j in range(nd):
-                    K[i, j] += wi * B[r, j]
+                    K[i, j] += wi * ew[j]
         kp = 0
         for i in range(nd):
             for j in range(i, nd):
@@ -408,8 +426,9 @@ def warm_up_general() -> None:
     r_t, d2, _, _, _, _, _, _ = point_terms_general(s, s.copy(), a, b, 1.01, 1e-11)
     w, eta, lam, kappa, c_rank = nt_scaling_general(s, s.copy(), d2)
     data = np.zeros(1)
+    E_local = np.zeros((m, n_gauss, nk - 1, nd))
     assemble_general(data, np.full((m, nd * (nd + 1) // 2), -1, dtype=np.int64), np.full((1, 3, 3), -1, dtype=np.int64),
-                     np.zeros((m, n_gauss, nk - 1, nd)), w, eta, c_rank, np.ones(m + 1), np.zeros((m, nd)),
+                     E_local, *strain_columns(E_local), w, eta, c_rank, np.ones(m + 1), np.zeros((m, nd)),
                      np.zeros((1, 3)))
     R3 = complementarity_rhs_general(lam, w, eta, lam, lam, 0.0, False)
     u, _ = reduce_rhs_general(w, eta, kappa, r_t, R3)
@@ -436,6 +455,7 @@ class NumbaKernelsGeneral:
         qp = solver.qp
         self.system = solver.system
         self.E_local = np.ascontiguousarray(solver.E_local, dtype=np.float64)
+        self.n_cols, self.cols = strain_columns(self.E_local)
         self.G_cell = np.ascontiguousarray(qp.G_cell, dtype=np.float64)
         d = qp.node_dofs.shape[1]
         self.G_node = np.ascontiguousarray(qp.G_node, dtype=np.float64).reshape(-1, d)
@@ -446,8 +466,8 @@ class NumbaKernelsGeneral:
     def matrix_values(self, sc, D):
         sys_ = self.system
         data = sys_.held_data.copy()
-        assemble_general(data, sys_.pos_pair, sys_.pos_node, self.E_local, sc[0], sc[1], sc[4], D, self.G_cell,
-                         self.G_node)
+        assemble_general(data, sys_.pos_pair, sys_.pos_node, self.E_local, self.n_cols, self.cols, sc[0], sc[1], sc[4],
+                         D, self.G_cell, self.G_node)
         return data
 
     @staticmethod
