@@ -162,10 +162,12 @@ def compile_time() -> dict:
 
 def random_cone_qp_3d(divisions, seed=0, n_contact=20):
     """A :class:`~percussion.solver.interior_point.ConeQP` of the 3-D shapes on the cells of
-    a hexahedral box: random strain blocks ``(m, 8, 6, 24)`` on the dofs ``3 node + comp``,
-    ``P`` the sum of random SPD cell blocks plus ``0.05 I``, random cell rows, contact
-    rows at ``n_contact`` nodes; and random costs ``(a, b)``. (The kernels' time does not
-    depend on the values; the factorization's pattern is a 3-D Q1 velocity matrix's.)"""
+    a hexahedral box: random strain blocks ``(m, 8, 6, 24)`` on the dofs ``3 node + comp``
+    with the zeros of a strain rate's (``Exx`` reads the ``x`` dofs only, ``√2 Eyz`` the
+    ``y`` and ``z`` dofs, ...: the cell blocks skip them), ``P`` the sum of random SPD
+    cell blocks plus ``0.05 I``, random cell rows, contact rows at ``n_contact`` nodes;
+    and random costs ``(a, b)``. (The kernels' time does not depend on the values; the
+    factorization's pattern is a 3-D Q1 velocity matrix's.)"""
     import numpy as np
     import scipy.sparse as sp
 
@@ -177,7 +179,10 @@ def random_cone_qp_3d(divisions, seed=0, n_contact=20):
     cells = mesh.cells
     m, n, k, ns, npt = cells.shape[0], 3 * mesh.n_nodes, 24, 6, 8
     dofs = (3 * cells[:, :, None] + np.arange(3)).reshape(m, k)
-    E_local = rng.normal(size=(m, npt, ns, k))
+    reads = np.zeros((ns, 3), dtype=bool)  # the velocity components each strain component reads
+    for row, comps in enumerate(((0,), (1,), (2,), (1, 2), (0, 2), (0, 1))):
+        reads[row, list(comps)] = True
+    E_local = rng.normal(size=(m, npt, ns, k)) * np.tile(reads, (1, k // 3))
     ng = m * npt
     rows = np.broadcast_to((ns * np.arange(ng).reshape(m, npt))[:, :, None, None] + np.arange(ns)[:, None], E_local.shape)
     E = sp.csr_matrix((E_local.ravel(), (rows.ravel(), np.broadcast_to(dofs[:, None, None, :], E_local.shape).ravel())),
