@@ -17,7 +17,9 @@ left on after the next matrix (``self._use_fallback = self._use_fallback or ...`
 the same test; ``check_factorization`` not called in ``solve_problem`` →
 ``test_a_missing_pypardiso_is_named_before_any_start_runs``; the schema's check of
 pypardiso removed → ``test_a_scenario_asking_for_a_missing_pypardiso_is_refused_with_the_install_command``; ``_ReducedSystem`` always
-given ``"qdldl"`` → ``test_a_velocity_step_reaches_the_same_point_with_either_factorization``.
+given ``"qdldl"`` → ``test_a_velocity_step_reaches_the_same_point_with_either_factorization``;
+``_mkl_rt_path`` returning ``None`` (pypardiso searches) →
+``test_mkl_is_loaded_from_the_wheels_record_without_searching_the_file_system``.
 """
 
 import sys
@@ -190,3 +192,32 @@ def test_auto_is_qdldl_where_pypardiso_is_missing(monkeypatch):
     scenario = make(SMALL_BAR, solver={"interior_point": {"pardiso_min_unknowns": 1}, "starts": ["direct"], "moves": 0})
     result = solve(scenario)  # runs, on qdldl
     assert result.converged
+
+
+@needs_pardiso
+def test_mkl_is_loaded_from_the_wheels_record_without_searching_the_file_system(monkeypatch):
+    """The library is the file the ``mkl`` wheel records; loading it walks no folder
+    (pypardiso's own search, ``glob`` under ``sys.prefix``, takes seconds) and leaves the
+    environment as it was."""
+    import glob
+    import importlib.metadata
+    import os
+
+    path = fz._mkl_rt_path()
+    recorded = [f.name for f in importlib.metadata.distribution("mkl").files if "mkl_rt" in f.name]
+    assert path is not None and os.path.isfile(path) and os.path.basename(path) in recorded
+
+    def no_search(*args, **kwargs):
+        raise AssertionError(f"searched the file system: glob{args}")
+
+    monkeypatch.setattr(glob, "glob", no_search)
+    monkeypatch.delenv("PYPARDISO_MKL_RT", raising=False)
+    monkeypatch.setattr(fz, "_MKL", None)
+    fz.check_factorization("pardiso")
+    assert os.path.samefile(fz._MKL._name, path)
+    assert "PYPARDISO_MKL_RT" not in os.environ
+    system = reduced_system("pardiso")  # and it factors
+    values = spd_values(system, 3)
+    system.factorize(values)
+    rhs = np.arange(system.n, dtype=float)
+    np.testing.assert_allclose(dense(system, values) @ system.solve(rhs), rhs, rtol=1e-9, atol=1e-9)

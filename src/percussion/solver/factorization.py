@@ -30,6 +30,8 @@ installed — a core dependency on x86-64 —, at any size in 3-D, and qdldl oth
 from __future__ import annotations
 
 import ctypes
+import importlib.metadata
+import os
 
 import numpy as np
 import qdldl
@@ -85,21 +87,44 @@ _IPARM = {
 _MKL_THREADING_SEQUENTIAL = 1
 
 
+def _mkl_rt_path() -> str | None:
+    """The ``mkl_rt`` library of the installed ``mkl`` wheel (pypardiso's dependency), read
+    from the wheel's record of its files; ``None`` where there is no such wheel or file.
+    pypardiso, left to itself, searches every folder under ``sys.prefix`` for it (about
+    3 s of CPU time in a virtual environment with the test dependencies)."""
+    try:
+        dist = importlib.metadata.distribution("mkl")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    found = [dist.locate_file(f) for f in dist.files or () if "mkl_rt" in f.name]
+    found = sorted((p for p in found if os.path.isfile(p)), key=lambda p: len(str(p)))
+    return str(found[0].resolve()) if found else None
+
+
 def _load_mkl():
-    """The ``mkl_rt`` library pypardiso finds (its discovery of the MKL wheel), with MKL set
-    to its sequential threading layer: one thread per start, as for BLAS
-    (:func:`percussion.solver.solve`), and no OpenMP runtime in processes that fork."""
+    """The ``mkl_rt`` library pypardiso loads, with MKL set to its sequential threading
+    layer: one thread per start, as for BLAS (:func:`percussion.solver.solve`), and no
+    OpenMP runtime in processes that fork. pypardiso is told where the library is
+    (:func:`_mkl_rt_path`, through its ``PYPARDISO_MKL_RT``, for the time of the import
+    only) unless the environment already says; otherwise it finds the library itself."""
+    told = "PYPARDISO_MKL_RT" not in os.environ and _mkl_rt_path()
+    if told:
+        os.environ["PYPARDISO_MKL_RT"] = told
     try:
-        import pypardiso
-    except ImportError as exc:
-        raise FactorizationUnavailable(
-            "solver.interior_point.factorization = 'pardiso' needs the package pypardiso (Intel MKL PARDISO): "
-            'pip install "percussion[pardiso]"'
-        ) from exc
-    try:
-        lib = pypardiso.PyPardisoSolver().libmkl
-    except (ImportError, OSError) as exc:
-        raise FactorizationUnavailable(f"pypardiso is installed but MKL's library cannot be loaded: {exc}") from exc
+        try:
+            import pypardiso
+        except ImportError as exc:
+            raise FactorizationUnavailable(
+                "solver.interior_point.factorization = 'pardiso' needs the package pypardiso (Intel MKL PARDISO): "
+                'pip install "percussion[pardiso]"'
+            ) from exc
+        try:
+            lib = pypardiso.PyPardisoSolver().libmkl
+        except (ImportError, OSError) as exc:
+            raise FactorizationUnavailable(f"pypardiso is installed but MKL's library cannot be loaded: {exc}") from exc
+    finally:
+        if told:
+            del os.environ["PYPARDISO_MKL_RT"]
     lib.MKL_Set_Threading_Layer.argtypes = [ctypes.c_int]
     lib.MKL_Set_Threading_Layer(_MKL_THREADING_SEQUENTIAL)
     i32, f64 = ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)
