@@ -7,8 +7,14 @@ Dotting the discrete momentum balance with ``(U+ + U-)/2`` gives, exactly,
 with the kinetic energies ``K∓ = ½∫ρ|U∓|²``, the volume dissipation
 ``D_vol = ∫ Σ : E((U+ + U-)/2)`` (the pressure does no work: ``p div = 0``), the contact
 dissipation ``D_contact = ∫∂Ω1 λs |U+ + U-|²/2 + Σ r_N N·(U+ + U-)/2`` and the work of the
-external percussion ``W_ext = ∫ΓP P·(U+ + U-)/2``. Both dissipations are ≥ 0, so with no
-external percussion ``K+ ≤ K-``. The discrepancy measures how well the balance holds.
+external percussion ``W_ext = ∫ΓP P·(U+ + U-)/2``. ``D_vol ≥ 0`` always. ``D_contact ≥ 0``
+where the contact nodes approach the obstacle before the collision (``N·U- ≥ 0``, as in
+every first impact): a reaction ``r_N > 0`` holds ``N·U+ = 0`` and works
+``r_N N·U-/2 ≥ 0``. At a node already leaving the obstacle before (``N·U- < 0``: a later
+collision with the velocity of an earlier result, ``before.from`` with ``from_velocity``)
+that work is negative, and ``D_contact`` may be. With no external percussion and every
+contact node approaching, ``K+ ≤ K-``. The discrepancy measures how well the balance
+holds.
 
 The parts come from the terms of ``J`` (:mod:`percussion.functional.terms`): the contact
 term's work and the external term's supplied work; the volume dissipation is the work of
