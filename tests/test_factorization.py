@@ -221,3 +221,29 @@ def test_mkl_is_loaded_from_the_wheels_record_without_searching_the_file_system(
     system.factorize(values)
     rhs = np.arange(system.n, dtype=float)
     np.testing.assert_allclose(dense(system, values) @ system.solve(rhs), rhs, rtol=1e-9, atol=1e-9)
+
+
+@needs_pardiso
+def test_every_matrix_pardiso_rejects_is_counted_in_the_start_report(monkeypatch):
+    """PARDISO made to reject every Newton matrix (each then factored by qdldl): the same
+    answer, and the start's report counts one fallback per interior-point iteration."""
+    s = make(SMALL_BAR, mesh={"nx": 12, "ny": 3},
+             solver={"starts": ["direct"], "moves": 0, "interior_point": {"factorization": "pardiso"}})
+    p = discretize(s)
+    from percussion.solver import solve_problem
+    from percussion.solver.report import start_report
+
+    plain, _, _ = solve_problem(p, s.solver, starts=("direct",))
+    # (PARDISO itself rejects a few of this bar's matrices, nearly singular at rigid zones)
+    assert start_report(plain.history).factorization_fallbacks < start_report(plain.history).ip_iterations
+
+    def rejecting(self, data):
+        self.fallbacks += 1
+        self._use_fallback = True
+        self._fallback.factorize(data)
+
+    monkeypatch.setattr(fz.PardisoFactorization, "factorize", rejecting)
+    refused, _, _ = solve_problem(p, s.solver, starts=("direct",))
+    report = start_report(refused.history)
+    assert report.ip_iterations > 0 and report.factorization_fallbacks == report.ip_iterations
+    assert refused.objective == pytest.approx(plain.objective, rel=1e-8)

@@ -167,6 +167,7 @@ def run_continuation(
                 "conic_iterations": sol.iterations,
                 "ip_iterations": sol.ip_iterations,
                 "clarabel_iterations": sol.clarabel_iterations,
+                "factorization_fallbacks": sol.factorization_fallbacks,
                 "primal_residual": _finite_or_none(sol.primal_residual),
                 "dual_residual": _finite_or_none(sol.dual_residual),
                 "gap": _finite_or_none(sol.gap),

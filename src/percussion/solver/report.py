@@ -31,7 +31,9 @@ class StartReport:
     velocity steps whose solver stalled and returned its best iterate; ``damage_fallback``:
     damage steps finished by the projected-Newton fallback; ``damage_limit``: damage steps
     that ended short of stationarity; ``ip_iterations``: every interior-point
-    factorization; ``clarabel_iterations``: every Clarabel iteration."""
+    factorization; ``clarabel_iterations``: every Clarabel iteration;
+    ``factorization_fallbacks``: Newton matrices PARDISO rejected and qdldl factored (not
+    a degraded step: the same answer, slower)."""
 
     velocity_steps: int = 0
     routes: dict = field(default_factory=lambda: {route.value: 0 for route in VelocityRoute})
@@ -40,6 +42,7 @@ class StartReport:
     damage_limit: int = 0
     ip_iterations: int = 0
     clarabel_iterations: int = 0
+    factorization_fallbacks: int = 0
 
     @property
     def degraded(self) -> bool:
@@ -64,6 +67,7 @@ def start_report(history: list[dict]) -> StartReport:
         report.damage_limit += damage is DamageStatus.LIMIT
         report.ip_iterations += int(rec["ip_iterations"])
         report.clarabel_iterations += int(rec["clarabel_iterations"])
+        report.factorization_fallbacks += int(rec.get("factorization_fallbacks", 0))  # absent in older checkpoints
     return report
 
 

@@ -64,7 +64,9 @@ class VelocitySolution:
     ``status`` is that of the solver that gave ``U`` (Clarabel's ``Solved`` and
     ``AlmostSolved`` map onto the same enum); ``ip_iterations`` counts every
     interior-point factorization made for this step, a failed or discarded attempt
-    included, ``clarabel_iterations`` Clarabel's iterations (all its retries); the
+    included, ``clarabel_iterations`` Clarabel's iterations (all its retries),
+    ``factorization_fallbacks`` the Newton matrices PARDISO rejected (not positive
+    definite to its pivoting) that qdldl factored instead (correct, but slow in 3-D); the
     residuals are the relative primal and dual residuals and gap of the solver's last
     iterate; ``note`` says why a fallback was taken."""
 
@@ -76,6 +78,7 @@ class VelocitySolution:
     status: IPMStatus
     ip_iterations: int = 0
     clarabel_iterations: int = 0
+    factorization_fallbacks: int = 0
     primal_residual: float = float("nan")
     dual_residual: float = float("nan")
     gap: float = float("nan")
@@ -270,7 +273,10 @@ class VelocityStep:
         U0 = self.problem.U_before if U_guess is None else U_guess
         if self._ipm is None:
             self._ipm = ConeQPSolver(self.qp, self.settings.interior_point)
+        factor = self._ipm.system.factor
+        rejected = getattr(factor, "fallbacks", 0)
         res = self._ipm.solve(a, b, U0 / self.V, tol=tol, warm=warm, refinement=refinement)
+        rejected = getattr(factor, "fallbacks", 0) - rejected
         if not (np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.z)) and np.all(np.isfinite(res.y))):
             raise IPMFailure("non-finite solution", res.iterations)
         p = self.problem
@@ -279,6 +285,7 @@ class VelocityStep:
         m = p.mesh.n_cells
         sol = self._solution(U, res.y[:m], res.y[m:], res.z, VelocityRoute.INTERIOR_POINT, res.status)
         sol.ip_iterations = res.iterations
+        sol.factorization_fallbacks = rejected
         sol.primal_residual, sol.dual_residual, sol.gap = res.primal_residual, res.dual_residual, res.gap
         sol.duals = (res.z, res.y)
         return sol
