@@ -246,4 +246,5 @@ def test_every_matrix_pardiso_rejects_is_counted_in_the_start_report(monkeypatch
     refused, _, _ = solve_problem(p, s.solver, starts=("direct",))
     report = start_report(refused.history)
     assert report.ip_iterations > 0 and report.factorization_fallbacks == report.ip_iterations
-    assert refused.objective == pytest.approx(plain.objective, rel=1e-8)
+    # qdldl rounds otherwise: the path ends within 1e-6 (docs/performance.md, "The factorization")
+    assert refused.objective == pytest.approx(plain.objective, rel=1e-6)
