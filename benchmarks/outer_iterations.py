@@ -19,6 +19,7 @@ import json
 import time
 
 import percussion
+from percussion.output.report import summary
 
 
 def main() -> None:
@@ -36,8 +37,10 @@ def main() -> None:
     result = percussion.solve(scenario)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     floor_min = scenario.solver.floor_min
+    pieces = summary(result)["n_fragments"]
     print(f"heavy bar 12.5 m/s, {args.nx} x {args.ny}, start {args.start}: J = {result.objective:.9e}, "
-          f"{result.iterations} outer / {result.conic_iterations} IP iterations, CPU {cpu:.1f} s, wall {wall:.1f} s")
+          f"{result.iterations} outer / {result.conic_iterations} IP iterations, {pieces} pieces, "
+          f"CPU {cpu:.1f} s, wall {wall:.1f} s")
     print(f"{'stage':>5s} {'q':>5s} {'it':>3s} {'floor':>7s} {'J':>16s} {'change':>8s} {'KKT':>8s} {'IP':>4s}  status")
     for h in result.history:
         print(f"{h['stage']:5d} {h['q']:5g} {h['iteration']:3d} {h['floor']:7.0e} {h['objective']:16.9e} "
@@ -47,7 +50,7 @@ def main() -> None:
         "floor falling": [h for h in final if h["floor"] > floor_min * (1 + 1e-9)],
         "tail at the final floor": [h for h in final if h["floor"] <= floor_min * (1 + 1e-9)],
     }
-    out = {"overrides": overrides, "objective": result.objective, "cpu_s": cpu, "wall_s": wall,
+    out = {"overrides": overrides, "objective": result.objective, "n_fragments": pieces, "cpu_s": cpu, "wall_s": wall,
            "rows": result.history, "phases": {}}
     for name, rows in phases.items():
         if not rows:

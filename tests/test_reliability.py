@@ -285,7 +285,7 @@ def test_killed_run_leaves_complete_files_and_restarts_exactly(tmp_path):
     checkpoint = killed / "checkpoint.npz"
     rewrites = random.Random(5).randint(3, 20)  # the kill lands after this many checkpoint writes
 
-    command = cli_process(str(path), "--out", str(killed))
+    command = cli_process(str(path), "--out", str(killed), "--checkpoint-every", "0")  # after every outer iteration
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen, last, deadline = 0, None, time.monotonic() + 60
     try:

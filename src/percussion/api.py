@@ -28,7 +28,7 @@ from .mesh import build_mesh
 from .plausibility import damage_length_warning
 from .result import Result
 from .scenario import Scenario, ScenarioError
-from .solver import Checkpoint, load_checkpoint, solve_problem
+from .solver import CHECKPOINT_INTERVAL_S, Checkpoint, load_checkpoint, solve_problem
 
 __all__ = ["load", "solve", "run"]
 
@@ -129,11 +129,14 @@ def solve(
     beta_before=None,
     U_before=None,
     on_start: Callable[[], None] | None = None,
+    checkpoint_interval: float = CHECKPOINT_INTERVAL_S,
 ) -> Result:
     """Solve the collision of ``scenario``.
 
     ``restart``: a checkpoint file (or loaded :class:`Checkpoint`) to continue from;
-    ``checkpoint``: where to write the solver state after every outer iteration;
+    ``checkpoint``: where to write the solver state: at the end of each start and of each
+    of its stages, and after an outer iteration ``checkpoint_interval`` seconds or more
+    after the start's last state written (0: after every outer iteration);
     ``progress``: called with each outer iteration's diagnostics;
     ``beta_before`` ``(n,)``, ``U_before`` ``(n, dim)``: nodal fields replacing the
     scenario's uniform damage and rigid velocity before the collision;
@@ -170,6 +173,7 @@ def solve(
         scenario_dict=scenario_dict,
         progress=progress,
         coarse=coarse,
+        checkpoint_interval=checkpoint_interval,
     )
     return Result(
         scenario=scenario,
@@ -217,12 +221,15 @@ def run(
     quiet: bool = False,
     stdout: TextIO | None = None,
     stderr: TextIO | None = None,
+    checkpoint_every: float = CHECKPOINT_INTERVAL_S,
 ) -> ExitCode:
     """``percussion run SOURCE --set OVERRIDES --out OUT``: load the scenario, solve it and
     write its outputs into ``out`` (default ``results/<name>/``), saying what the command
     says: the result line on ``stdout``, the notes, warnings and errors on ``stderr``
     (default ``sys.stdout``, ``sys.stderr``). ``progress``: ``"live"``, ``"log"`` or None
-    (:class:`percussion.progress.Progress`); ``quiet``: no note of where the results go.
+    (:class:`percussion.progress.Progress`); ``quiet``: no note of where the results go;
+    ``checkpoint_every``: the seconds between the checkpoints written while a start runs
+    (:func:`solve`'s ``checkpoint_interval``).
 
     Returns the command's :class:`~percussion.exit_codes.ExitCode`: ``OK``;
     ``INPUT`` (a scenario, mesh, checkpoint or output folder refused, with its
@@ -236,13 +243,13 @@ def run(
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
     try:
-        return _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr)
+        return _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr, checkpoint_every)
     except (ScenarioError, MeshError, CheckpointError, OutputFolderError) as exc:
         print(f"percussion: error: {exc}", file=stderr)
         return ExitCode.INPUT
 
 
-def _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr) -> ExitCode:
+def _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr, checkpoint_every) -> ExitCode:
     from .output.report import check_output_folder, clear_outputs, write_outputs
     from .progress import Progress
     from .solver import SolverFailure
@@ -261,7 +268,7 @@ def _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr
     try:
         try:
             result = solve(scenario, restart=restart, checkpoint=checkpoint, progress=shown,
-                           on_start=lambda: clear_outputs(out))
+                           on_start=lambda: clear_outputs(out), checkpoint_interval=checkpoint_every)
         finally:  # the live line goes before anything else is printed
             if shown is not None:
                 shown.close()
@@ -271,7 +278,7 @@ def _run(source, overrides, out, restart, force, progress, quiet, stdout, stderr
             print(f"percussion: the last good state is in {checkpoint}; see docs/troubleshooting.md", file=stderr)
         return ExitCode.SOLVER
     except KeyboardInterrupt:
-        print(f"\npercussion: interrupted; {checkpoint} holds the last outer iteration "
+        print(f"\npercussion: interrupted; {checkpoint} holds the last state saved "
               f"(continue with --restart {checkpoint})", file=stderr)
         return ExitCode.INTERRUPTED
     for start in result.starts:

@@ -6,7 +6,7 @@ progress (``percussion.progress``), warnings and errors go to stderr.
 Exit codes (:class:`percussion.exit_codes.ExitCode`): 0 converged; 2 bad input (scenario, mesh, checkpoint, option);
 3 solved but not converged (results written, marked ``converged: false``);
 4 the solver broke down (no result written; the last checkpoint is kept);
-130 interrupted (Ctrl-C; the checkpoint holds the last outer iteration).
+130 interrupted (Ctrl-C; the checkpoint holds the last state saved).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import shlex
 import sys
 
 from .exit_codes import ExitCode
+from .solver.checkpoint import CHECKPOINT_INTERVAL_S
 
 _RUN_HELP = """\
 Solve one collision and write its results to DIR (default results/<name>/):
@@ -34,7 +35,8 @@ Solve one collision and write its results to DIR (default results/<name>/):
   (every picture of the body draws the obstacles, clamps and percussions)
   lines.csv/.png    U+ along horizontal lines at 1/4 and 3/4 of the height
   temperature.png   with [thermal]: T+ - T- per cell, the hottest cell (docs/thermal.md)
-  checkpoint.npz    solver state after every outer iteration (for --restart)
+  checkpoint.npz    solver state (for --restart), saved at the end of each stage and
+                    every --checkpoint-every seconds
 DIR holding another scenario's results (summary.json's parameters differ) is refused
 (exit 2, naming the keys) unless --force or --restart DIR/checkpoint.npz.
 """
@@ -63,6 +65,11 @@ def _parser() -> argparse.ArgumentParser:
         help="override a scenario key, e.g. --set material.rho=3e-6 --set before.velocity=[0,-6250] (repeatable)",
     )
     run.add_argument("--restart", metavar="FILE", help="continue from a checkpoint (parameters may differ)")
+    run.add_argument(
+        "--checkpoint-every", metavar="SECONDS", type=_seconds, default=CHECKPOINT_INTERVAL_S,
+        help=f"save the solver state at most this often while a start runs, besides at the end of each "
+        f"stage (default {CHECKPOINT_INTERVAL_S:g}; 0: after every outer iteration)",
+    )
     run.add_argument(
         "--force",
         action="store_true",
@@ -318,11 +325,22 @@ def _progress_mode(args) -> str | None:
     return "live" if sys.stderr.isatty() else None
 
 
+def _seconds(text: str) -> float:
+    """A number of seconds, 0 or more (``--checkpoint-every``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a finite number of seconds, 0 or more")
+    return value
+
+
 def _run(args) -> int:
     from .api import run
 
     return run(args.scenario, args.set, args.out, restart=args.restart, force=args.force,
-               progress=_progress_mode(args), quiet=args.quiet)
+               progress=_progress_mode(args), quiet=args.quiet, checkpoint_every=args.checkpoint_every)
 
 
 def main(argv=None) -> int:

@@ -19,4 +19,4 @@ class ExitCode(IntEnum):
     INPUT = 2  #: bad input: a scenario, mesh, checkpoint, option or output folder refused; nothing ran
     NOT_CONVERGED = 3  #: solved but not converged: the results are written, marked ``converged: false``
     SOLVER = 4  #: the solver broke down (no result written; the last checkpoint is kept); in a sweep: a case failed
-    INTERRUPTED = 130  #: interrupted (Ctrl-C); the checkpoint holds the last outer iteration
+    INTERRUPTED = 130  #: interrupted (Ctrl-C); the checkpoint holds the last state saved

@@ -25,7 +25,7 @@ from typing import Callable
 
 from ..discrete import DiscreteProblem
 from ..scenario.settings import SolverSettings
-from .checkpoint import Checkpoint, CheckpointError, RunRecord, SolverState, load_checkpoint, mesh_fingerprint
+from .checkpoint import CHECKPOINT_INTERVAL_S, Checkpoint, CheckpointError, RunRecord, SolverState, load_checkpoint, mesh_fingerprint
 from .continuation import SolveOutput, SolverFailure, initial_state
 from .factorization import FactorizationUnavailable, check_factorization
 from .moves import MoveKind, MoveRecord, polish
@@ -35,6 +35,7 @@ from .restart import resume
 from .starts import start_state, starts_to_run
 
 __all__ = [
+    "CHECKPOINT_INTERVAL_S",
     "Checkpoint",
     "CheckpointError",
     "MoveKind",
@@ -61,6 +62,7 @@ def solve_problem(
     progress: Callable[[dict], None] | None = None,
     workers: int | None = None,
     coarse: DiscreteProblem | None = None,
+    checkpoint_interval: float = CHECKPOINT_INTERVAL_S,
 ) -> tuple[SolveOutput, list[SolveOutput], dict[str, str]]:
     """Run every start (``starts``, default ``settings.starts``; those that would repeat
     another's path on this problem dropped, :func:`.starts.starts_to_run`) or resume from
@@ -73,8 +75,11 @@ def solve_problem(
     per start up to the number of CPUs; ``workers = 1`` runs them one after the other in
     this process, as in a daemonic process, which may not have children). Each start is
     deterministic, so the result does not depend on the scheduling. A checkpoint written
-    to ``checkpoint_path`` after each outer iteration holds the starts in progress and the
-    finished ones."""
+    to ``checkpoint_path`` holds the starts in progress and the finished ones: rewritten
+    when a start ends, at the end of each of its stages, and after an outer iteration
+    ``checkpoint_interval`` seconds or more after its last state was written (0: after
+    every outer iteration). A run restarted from any checkpoint written ends as the
+    uninterrupted one."""
     if starts is not None:
         settings = replace(settings, starts=tuple(starts))  # checked there, as every setting
     if settings.velocity_solver != "clarabel":
@@ -98,7 +103,8 @@ def solve_problem(
     # sizes its workers by the starts), unless the settings say otherwise
     batch = settings.move_workers or workers or min(len(names), os.cpu_count() or 1) or 1
     workers = workers or min(len(todo), os.cpu_count() or 1) or 1
-    run_starts(todo, problem, settings, plan, record.handle, coarse, workers)
+    every = None if checkpoint_path is None else checkpoint_interval
+    run_starts(todo, problem, settings, plan, record.handle, coarse, workers, every)
     outputs = [record.finished[n] for n in names if n in record.finished]
     if not outputs:
         raise SolverFailure("; ".join(record.failures[n] for n in names if n in record.failures))

@@ -20,10 +20,16 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["SolverState", "Checkpoint", "RunRecord", "save_checkpoint", "load_checkpoint", "CheckpointError", "mesh_fingerprint"]
+__all__ = ["CHECKPOINT_INTERVAL_S", "SolverState", "Checkpoint", "RunRecord", "save_checkpoint", "load_checkpoint", "CheckpointError", "mesh_fingerprint"]
 
 # 2: history records carry the velocity step's route and statuses (see solver.report)
 FORMAT = "percussion-checkpoint-2"
+
+#: Seconds between the states a start sends for the checkpoint (besides each stage's end):
+#: a run killed loses at most about this much of each start's work, and a checkpoint of
+#: 17 MB (the heavy bar at 32,000 elements, two starts) is written a few times a minute
+#: instead of after every outer iteration.
+CHECKPOINT_INTERVAL_S = 5.0
 
 
 class CheckpointError(ValueError):
@@ -179,7 +185,7 @@ class RunRecord:
     the last state of each start in progress (``running``), the finished ones
     (``finished``: name -> ``SolveOutput``), the failure message of each start that broke
     down (``failures``); written to the checkpoint ``path`` (when given) after each new
-    state and each end. Events may come from several threads: each is handled under
+    state a start sends (:func:`.pool.run_start`) and each end. Events may come from several threads: each is handled under
     ``lock``."""
 
     def __init__(self, path, scenario: dict | None, mesh: str, running: dict, finished: dict,

@@ -5,7 +5,9 @@ runs side by side runs in worker processes, forked where the platform allows it 
 problem is then shared, not pickled; :mod:`.processes`). A start reports through
 ``emit(kind, name, payload)``, in this process or from a worker through a queue:
 
-* ``("state", name, SolverState)`` after each outer iteration (for the checkpoint);
+* ``("state", name, SolverState)`` for the checkpoint, where one is written: after an
+  outer iteration once ``every`` seconds have passed since the last state sent, and
+  after the last outer iteration of each stage before the final one;
 * ``("progress", name, record)`` for the progress display;
 * ``("done", name, SolveOutput)`` or ``("failed", name, message)`` at its end;
 * ``("error", name, traceback)`` — a defect in the worker (the parent raises it).
@@ -21,6 +23,7 @@ import multiprocessing
 import os
 import queue as queue_module
 import signal
+import time
 import traceback
 from typing import TYPE_CHECKING, Callable
 
@@ -45,12 +48,26 @@ Handler = Callable[[str, str, object], None]
 
 
 def run_start(name: str, problem: DiscreteProblem, settings: SolverSettings, state: SolverState, emit: Handler,
-              coarse: DiscreteProblem | None = None) -> None:
+              coarse: DiscreteProblem | None = None, every: float | None = None) -> None:
     """Run one start from ``state``, reporting through ``emit(kind, name, payload)``; a
     coarse start's state still to be prepared (``state.from_coarse``) is prepared from
-    ``coarse`` first (:meth:`.starts.Coarse.prepare`). BLAS runs on one thread: its
+    ``coarse`` first (:meth:`.starts.Coarse.prepare`). Its state is sent (a copy: the
+    start goes on changing its own) after an outer iteration ``every`` seconds or more
+    after the last one sent, and after the last outer iteration of each stage but the
+    final one (whose end is the start's output, sent next); with
+    ``every = None`` never (no checkpoint is written). BLAS runs on one thread: its
     products are small, and the result must not depend on the number of cores (a threaded
     BLAS sums in another order)."""
+    sent = time.monotonic()
+
+    def on_iteration(st: SolverState) -> None:
+        nonlocal sent
+        now = time.monotonic()
+        # the final stage's end is sent as the start's output ("done") right after
+        if (st.stage_done and st.stage < len(st.q_path) - 1) or now - sent >= every:
+            sent = now
+            emit("state", name, copy.deepcopy(st))
+
     try:
         with threadpool_limits(limits=1, user_api="blas"):
             if state.from_coarse:
@@ -60,29 +77,33 @@ def run_start(name: str, problem: DiscreteProblem, settings: SolverSettings, sta
                 settings,
                 state,
                 name=name,
-                on_iteration=lambda st: emit("state", name, copy.deepcopy(st)),
+                on_iteration=None if every is None else on_iteration,
                 progress=lambda record: emit("progress", name, record),
             )
     except SolverFailure as exc:
+        if every is not None:  # its last outer iteration, for the checkpoint
+            emit("state", name, copy.deepcopy(state))
         emit("failed", name, str(exc))
         return
     emit("done", name, out)
 
 
 def run_starts(todo: list[str], problem: DiscreteProblem, settings: SolverSettings, plan: dict[str, SolverState],
-               handle: Handler, coarse: DiscreteProblem | None, workers: int) -> None:
+               handle: Handler, coarse: DiscreteProblem | None, workers: int, every: float | None = None) -> None:
     """Run the starts ``todo`` from their states in ``plan``: one after the other in this
     process where ``workers`` is 1, where there is one start, or where this process is
     daemonic (a multiprocessing pool's worker, say, which may not start processes);
-    otherwise one worker process each (:func:`run_in_processes`)."""
+    otherwise one worker process each (:func:`run_in_processes`). ``every``: the seconds
+    between the states each start sends (:func:`run_start`; ``None``: none)."""
     if workers == 1 or len(todo) <= 1 or multiprocessing.current_process().daemon:
         for name in todo:
-            run_start(name, problem, settings, plan[name], handle, coarse)
+            run_start(name, problem, settings, plan[name], handle, coarse, every)
     else:
-        run_in_processes(todo, problem, settings, plan, handle, coarse)
+        run_in_processes(todo, problem, settings, plan, handle, coarse, every)
 
 
-def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int, coarse=None) -> None:
+def _worker(name: str, problem, settings: SolverSettings, state: SolverState, events, parent: int, coarse=None,
+            every: float | None = None) -> None:
     """Body of a worker process: one start, its events sent to the parent (``parent``, the
     process id of the parent when it started the worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
@@ -96,12 +117,13 @@ def _worker(name: str, problem, settings: SolverSettings, state: SolverState, ev
         events.put((kind, name, payload))
 
     try:
-        run_start(name, problem, settings, state, emit, coarse)
+        run_start(name, problem, settings, state, emit, coarse, every)
     except BaseException:  # a defect: its traceback goes to the parent
         events.put(("error", name, traceback.format_exc()))
 
 
-def run_in_processes(todo, problem, settings: SolverSettings, plan, handle: Handler, coarse=None) -> None:
+def run_in_processes(todo, problem, settings: SolverSettings, plan, handle: Handler, coarse=None,
+                     every: float | None = None) -> None:
     """One worker process per start; this process handles their events until all end.
     The kernels (and MKL, where it is used) are loaded here first, so that the forked
     workers inherit them. On Ctrl-C (or any exception here) the workers are terminated:
@@ -115,7 +137,7 @@ def run_in_processes(todo, problem, settings: SolverSettings, plan, handle: Hand
     procs = {
         name: ctx.Process(
             target=_worker,
-            args=(name, problem, settings, plan[name], events, os.getpid(), coarse if name == "coarse" else None),
+            args=(name, problem, settings, plan[name], events, os.getpid(), coarse if name == "coarse" else None, every),
             daemon=True,
         )
         for name in todo
@@ -161,7 +183,7 @@ def local_solves_in_processes(problem: DiscreteProblem, settings: SolverSettings
                     progress({"move": first + keys.index(key), **payload})
             elif kind in ("done", "failed"):
                 ends[key] = payload
-            elif kind != "state":
+            else:
                 raise RuntimeError(f"local solve '{key}' crashed:\n{payload}")
 
         run_in_processes(keys, problem, settings, plan, handle)
