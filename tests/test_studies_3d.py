@@ -240,7 +240,7 @@ def full_run_3d(tmp_path_factory):
         if rec["start"] == "continuation" and rec["stage"] == 1 and rec["iteration"] == 2:
             shutil.copy(ck, mid)
 
-    result = solve(make(SMALL_BOX), checkpoint=ck, progress=grab)
+    result = solve(make(SMALL_BOX), checkpoint=ck, progress=grab, checkpoint_interval=0.0)  # every outer iteration
     return result, ck, mid
 
 

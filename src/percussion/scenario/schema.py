@@ -396,8 +396,6 @@ _SECTIONS: dict[str, _Section] = {
             "move_residual": _Key(_float, rule=_POSITIVE),
             "move_threshold": _Key(_float, rule=_OPEN_UNIT),
             "move_mirror": _Key(_bool),
-            "tail_acceleration": _Key(_int, rule=_NON_NEGATIVE),
-            "tail_omega": _Key(_float, rule=_POSITIVE),
             "starts": _Key(_starts),
             "coarse_starts": _Key(_starts),
             "velocity_solver": _Key(_velocity_solver),

@@ -248,8 +248,6 @@ class SolverSettings:
     move_residual: float = 0.02
     move_threshold: float = 0.5
     move_mirror: bool = True
-    tail_acceleration: int = 0
-    tail_omega: float = 1.5
     starts: tuple[str, ...] = ("continuation", "coarse")
     coarse_starts: tuple[str, ...] = ("direct",)
     velocity_solver: str = "interior-point"

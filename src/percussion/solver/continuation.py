@@ -122,8 +122,6 @@ def run_continuation(
         # the floor only matters for the concave term: without it, it is reached
         no_floor = not stage.has_concave
         step = VelocityStep(stage, q, settings)
-        accel = _TailAccelerator(settings.tail_acceleration, settings.tail_omega, problem.beta_before) if final and settings.tail_acceleration else None
-        pending = None  # the plain end of the last outer iteration whose β was accelerated
         while state.iteration < limit and not state.stage_done:
             U, beta = state.U, state.beta
             tangent = np.maximum(strain_rate_norm(problem, U), state.floor * es)
@@ -152,22 +150,6 @@ def run_continuation(
                     U_new, dmg, J = _damage_and_objective(stage, damage, sol, q, beta)
             except SolverFailure as exc:
                 raise SolverFailure(f"{where}: {exc}") from None
-            if pending is not None and J > pending["objective_previous"] + 1e-12 * abs(pending["objective_previous"]):
-                # the accelerated β raised J: back to the plain end of the last iteration
-                for key, value in pending.items():
-                    setattr(state, key, value)
-                accel.reset()
-                pending = None
-                state.history.append({"stage": state.stage, "q": q, "iteration": state.iteration, "objective": J,
-                                      "relative_change": None, "kkt": float("nan"), "floor": state.floor,
-                                      "velocity_route": sol.route.value, "velocity_status": sol.status.value,
-                                      "conic_iterations": sol.iterations, "ip_iterations": sol.ip_iterations,
-                                      "clarabel_iterations": sol.clarabel_iterations, "primal_residual": None,
-                                      "dual_residual": None, "gap": None, "velocity_note": "rejected",
-                                      "damage_status": dmg.status.value, "damage_iterations": dmg.iterations,
-                                      "time_s": time.perf_counter() - t0, "rejected": True})
-                continue
-            pending = None
             U, beta = U_new, dmg.beta
             _check_finite(where, U, beta, J)
             kkt = kkt_residual(stage, U, beta, q, sol.stress, sol.pressure, sol.contact_reaction, damage, settings.kkt_rigid)
@@ -198,7 +180,6 @@ def run_continuation(
             done = at_floor and change <= tol and (not final or kkt["total"] <= settings.kkt_tolerance)
             # a fixed point of the (deterministic) iteration: more iterations repeat it exactly
             stuck = at_floor and np.array_equal(U, state.U) and np.array_equal(beta, state.beta)
-            beta_from = state.beta
             state.U, state.beta = U, beta
             state.stress, state.pressure, state.contact_reaction = sol.stress, sol.pressure, sol.contact_reaction
             state.cone_duals, state.inequality_duals = sol.duals if sol.duals is not None else (None, None)
@@ -210,12 +191,6 @@ def run_continuation(
                 state.floor_iterations = 0
             state.converged = bool(done and final)
             state.stage_done = done or stuck or (not final and state.iteration >= limit)
-            if accel is not None and at_floor and not state.stage_done:
-                pending = {"U": state.U, "beta": state.beta, "stress": state.stress, "pressure": state.pressure,
-                           "contact_reaction": state.contact_reaction, "cone_duals": state.cone_duals,
-                           "inequality_duals": state.inequality_duals, "kkt": state.kkt,
-                           "objective_previous": state.objective_previous}
-                state.beta, record["accelerated"] = accel.next(beta_from, beta)
             state.history.append(record)
             state.elapsed_s = time.perf_counter() - t0
             if progress is not None:
@@ -243,42 +218,6 @@ def run_continuation(
         wall_time_s=state.elapsed_s,
         history=list(state.history),
     )
-
-
-class _TailAccelerator:
-    """Storvik et al.'s combined acceleration of the damage map ``β ↦ G(β)`` (the outer
-    iteration's β): Anderson acceleration of depth ``m`` and over-relaxation
-    ``β + ω(G(β) − β)``, switched whenever the residual ``||G(β) − β||`` grows, each
-    projected onto ``[0, β-]`` (measurement only)."""
-
-    def __init__(self, m, omega, upper):
-        self.m, self.omega, self.upper = m, omega, upper
-        self.mode = "anderson"
-        self.reset()
-
-    def reset(self):
-        self.G, self.F, self.last = [], [], float("inf")
-
-    def next(self, x, g):
-        f = g - x
-        norm = float(np.linalg.norm(f))
-        if norm > self.last:
-            self.mode = "relax" if self.mode == "anderson" else "anderson"
-            self.G, self.F = [], []
-        self.last = norm
-        self.G.append(g)
-        self.F.append(f)
-        self.G, self.F = self.G[-(self.m + 1):], self.F[-(self.m + 1):]
-        if self.mode == "relax":
-            y = x + self.omega * f
-        elif len(self.F) < 2:
-            y = g
-        else:
-            dF = np.stack([b - a for a, b in zip(self.F, self.F[1:])], axis=1)
-            dG = np.stack([b - a for a, b in zip(self.G, self.G[1:])], axis=1)
-            gamma = np.linalg.lstsq(dF, f, rcond=None)[0]
-            y = g - dG @ gamma
-        return np.clip(y, 0.0, self.upper), self.mode
 
 
 def _at_floor(floor: float, settings: SolverSettings) -> bool:
