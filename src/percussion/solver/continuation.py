@@ -15,7 +15,8 @@ which a step can give back (rises of 1e-7 to 4e-6 relative are seen at the end o
 starts at ``floor_start`` (``1e-2 V/h̄``) and is multiplied by ``floor_factor`` (0.1)
 each outer iteration down to ``floor_min`` (``1e-10 V/h̄``), which makes the undamaged
 zones come out rigid. Every tolerance and limit is in :class:`SolverSettings`. After
-every outer iteration the state is written to a checkpoint.
+every outer iteration the state is handed to ``on_iteration`` (which writes the
+checkpoint, :mod:`.pool`).
 """
 
 from __future__ import annotations
