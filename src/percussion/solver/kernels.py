@@ -396,19 +396,31 @@ def warm_up() -> None:
 class NumbaKernels:
     """The kernels above behind the interface of :class:`~.interior_point.NumpyKernels`
     (same arguments, same results to rounding), bound to one solver's data; ``sc`` is
-    the tuple ``(w̄, η, λ, κ, c)`` of :func:`nt_scaling`."""
+    the tuple ``(w̄, η, λ, κ, c)`` of :func:`nt_scaling`.
+
+    The kernels it calls are class attributes (``_reduce_rhs``, ...):
+    :class:`~.kernels_general.NumbaKernelsGeneral` is this class with the kernels for
+    cones of any size in their place and its own cell-block assembly."""
 
     name = "numba"
+
+    point_terms = staticmethod(point_terms)
+    scaling = staticmethod(nt_scaling)
+    max_step = staticmethod(max_step)
+    gap_after = staticmethod(gap_after)
+    inside_after = staticmethod(inside_after)
+    restore_stationarity = staticmethod(restore_stationarity)
+    _reduce_rhs = staticmethod(reduce_rhs)
+    _recover = staticmethod(recover)
+    _cone_residuals = staticmethod(cone_residuals)
+    _complementarity_rhs = staticmethod(complementarity_rhs)
 
     def __init__(self, solver) -> None:
         qp = solver.qp
         self.system = solver.system
         self.E_local = np.ascontiguousarray(solver.E_local, dtype=np.float64)
         self.G_cell = np.ascontiguousarray(qp.G_cell, dtype=np.float64)
-        self.G_node = np.ascontiguousarray(qp.G_node, dtype=np.float64).reshape(-1, 2)
-
-    point_terms = staticmethod(point_terms)
-    scaling = staticmethod(nt_scaling)
+        self.G_node = np.ascontiguousarray(qp.G_node, dtype=np.float64).reshape(-1, qp.node_dofs.shape[1])
 
     def matrix_values(self, sc, D):
         sys_ = self.system
@@ -416,26 +428,21 @@ class NumbaKernels:
         assemble(data, sys_.pos_pair, sys_.pos_node, self.E_local, sc[0], sc[1], sc[4], D, self.G_cell, self.G_node)
         return data
 
-    @staticmethod
-    def reduce_rhs(sc, R2, R3):
-        return reduce_rhs(sc[0], sc[1], sc[3], R2, R3)
+    @classmethod
+    def reduce_rhs(cls, sc, R2, R3):
+        return cls._reduce_rhs(sc[0], sc[1], sc[3], R2, R3)
 
-    @staticmethod
-    def recover(sc, R2, u, de):
-        return recover(sc[0], sc[1], sc[3], R2, u, de)
+    @classmethod
+    def recover(cls, sc, R2, u, de):
+        return cls._recover(sc[0], sc[1], sc[3], R2, u, de)
 
-    @staticmethod
-    def cone_residuals(sc, d2, R2, R3, ds, dz):
-        return cone_residuals(sc[0], sc[1], d2, R2, R3, ds, dz)
+    @classmethod
+    def cone_residuals(cls, sc, d2, R2, R3, ds, dz):
+        return cls._cone_residuals(sc[0], sc[1], d2, R2, R3, ds, dz)
 
-    @staticmethod
-    def complementarity_rhs(sc, ds=None, dz=None, sigma_mu=0.0):
+    @classmethod
+    def complementarity_rhs(cls, sc, ds=None, dz=None, sigma_mu=0.0):
         w, eta, lam = sc[0], sc[1], sc[2]
         if ds is None:  # the predictor: (Δs, Δz) are not read
-            return complementarity_rhs(lam, w, eta, lam, lam, 0.0, False)
-        return complementarity_rhs(lam, w, eta, ds, dz, sigma_mu, True)
-
-    max_step = staticmethod(max_step)
-    gap_after = staticmethod(gap_after)
-    inside_after = staticmethod(inside_after)
-    restore_stationarity = staticmethod(restore_stationarity)
+            return cls._complementarity_rhs(lam, w, eta, lam, lam, 0.0, False)
+        return cls._complementarity_rhs(lam, w, eta, ds, dz, sigma_mu, True)

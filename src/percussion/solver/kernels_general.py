@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-from .kernels import _costs, _jit, _slope
+from .kernels import NumbaKernels, _costs, _jit, _slope
 
 
 def _inline(fn):
@@ -444,24 +444,26 @@ def warm_up_general() -> None:
 # ---------------------------------------------------------------- the kernel set
 
 
-class NumbaKernelsGeneral:
-    """The kernels above behind the interface of :class:`~.kernel_sets.NumpyKernels`
-    (same arguments, same results to rounding), bound to one solver's data; ``sc`` is
-    the tuple ``(w̄, η, λ, κ, c)`` of :func:`nt_scaling_general`."""
-
-    name = "numba"
-
-    def __init__(self, solver) -> None:
-        qp = solver.qp
-        self.system = solver.system
-        self.E_local = np.ascontiguousarray(solver.E_local, dtype=np.float64)
-        self.n_cols, self.cols = strain_columns(self.E_local)
-        self.G_cell = np.ascontiguousarray(qp.G_cell, dtype=np.float64)
-        d = qp.node_dofs.shape[1]
-        self.G_node = np.ascontiguousarray(qp.G_node, dtype=np.float64).reshape(-1, d)
+class NumbaKernelsGeneral(NumbaKernels):
+    """:class:`~.kernels.NumbaKernels` with the kernels above in place of the unrolled
+    ones (same interface, same results to rounding), bound to one solver's data; ``sc`` is
+    the tuple ``(w̄, η, λ, κ, c)`` of :func:`nt_scaling_general`. The cell blocks are
+    assembled from the nonzero columns of each strain row (:func:`strain_columns`)."""
 
     point_terms = staticmethod(point_terms_general)
     scaling = staticmethod(nt_scaling_general)
+    max_step = staticmethod(max_step_general)
+    gap_after = staticmethod(gap_after_general)
+    inside_after = staticmethod(inside_after_general)
+    restore_stationarity = staticmethod(restore_stationarity_general)
+    _reduce_rhs = staticmethod(reduce_rhs_general)
+    _recover = staticmethod(recover_general)
+    _cone_residuals = staticmethod(cone_residuals_general)
+    _complementarity_rhs = staticmethod(complementarity_rhs_general)
+
+    def __init__(self, solver) -> None:
+        super().__init__(solver)
+        self.n_cols, self.cols = strain_columns(self.E_local)
 
     def matrix_values(self, sc, D):
         sys_ = self.system
@@ -469,27 +471,3 @@ class NumbaKernelsGeneral:
         assemble_general(data, sys_.pos_pair, sys_.pos_node, self.E_local, self.n_cols, self.cols, sc[0], sc[1], sc[4],
                          D, self.G_cell, self.G_node)
         return data
-
-    @staticmethod
-    def reduce_rhs(sc, R2, R3):
-        return reduce_rhs_general(sc[0], sc[1], sc[3], R2, R3)
-
-    @staticmethod
-    def recover(sc, R2, u, de):
-        return recover_general(sc[0], sc[1], sc[3], R2, u, de)
-
-    @staticmethod
-    def cone_residuals(sc, d2, R2, R3, ds, dz):
-        return cone_residuals_general(sc[0], sc[1], d2, R2, R3, ds, dz)
-
-    @staticmethod
-    def complementarity_rhs(sc, ds=None, dz=None, sigma_mu=0.0):
-        w, eta, lam = sc[0], sc[1], sc[2]
-        if ds is None:  # the predictor: (Δs, Δz) are not read
-            return complementarity_rhs_general(lam, w, eta, lam, lam, 0.0, False)
-        return complementarity_rhs_general(lam, w, eta, ds, dz, sigma_mu, True)
-
-    max_step = staticmethod(max_step_general)
-    gap_after = staticmethod(gap_after_general)
-    inside_after = staticmethod(inside_after_general)
-    restore_stationarity = staticmethod(restore_stationarity_general)
