@@ -11,7 +11,8 @@
 * The discrete problem on a box: a clamp of one component, a contact on a polygon face
   (the contact mass integrates ``λn`` and ``λt`` over the face), the percussion's total,
   the rigid velocity before ``v + ω × (x − x_c)``.
-* ``J`` at a uniform velocity change against closed forms.
+* ``J`` at a uniform velocity change against closed forms; the strain-rate and damage
+  terms on distorted (non-affine) hexahedra against closed forms.
 * Plane strain: a 2-D problem and that of its prism (:func:`percussion.mesh.prism.prism`,
   one and two layers) at the same in-plane fields with ``U_z = 0``: every term of ``J``,
   its ``U``- and ``β``-derivatives (summed up the prism) and its energy equal ``depth ×``
@@ -30,7 +31,8 @@ test_plane_strain_*; ``velocity_before`` with ``d × ω``: test_velocity_before_
 test_plane_strain_*; a clamp's components ignored: test_clamp_*,
 test_plane_strain_the_prism_*; the boundary faces' cells ``// 8``: test_boundary_facets_*,
 test_plane_strain_every_energy_* (the contact heat per cell); ``λn`` and ``λt`` swapped
-in the contact block: test_contact_*, test_J_at_*.
+in the contact block: test_contact_*, test_J_at_*; the Norton–Hoff factor ``2.1μ/q``:
+test_the_strain_rate_and_damage_terms_*.
 """
 
 from dataclasses import replace
@@ -442,6 +444,45 @@ def test_J_at_a_uniform_velocity_change_against_closed_forms():
     scale = 2 * LAM / R * V * (1e-13 * np.abs(V_BEFORE).max() / mesh.h) ** R  # e = 0 to rounding
     for name, value in expected.items():
         assert values[name] == pytest.approx(value, rel=1e-12, abs=scale), name
+
+
+def distorted_box_L3():
+    """The box of ``L3`` on ``DIVISIONS`` with its interior nodes moved: non-affine cells,
+    the same body (its volume and centroid those of the box)."""
+    m = box(L3, DIVISIONS)
+    nodes = m.nodes.copy()
+    interior = np.setdiff1d(np.arange(m.n_nodes), m.boundary_nodes)
+    nodes[interior] += np.random.default_rng(7).uniform(-0.2, 0.2, size=(interior.size, 3))
+    return HexMesh(nodes, m.cells)
+
+
+def test_the_strain_rate_and_damage_terms_on_distorted_hexahedra_against_closed_forms():
+    """Non-affine hexahedra, ``(U + U-)/2 = G x`` (a constant strain rate ``e = sym G``,
+    reproduced exactly by Q1) and ``β = b0 + g·x``: concave ``(2λ/r)|e|^r V``, Norton–Hoff
+    ``(2μ/q)|e|^q ∫(β- + β)/2 = (2μ/q)|e|^q (β- + b0 + g·x_c) V/2``, gradient ``k|g|² V``,
+    cohesion ``2w (1 − b0 − g·x_c) V`` (the element's 2×2×2 rule is exact for each: the
+    integrands are of degree ≤ 3 in each reference coordinate), with ``V`` and the
+    centroid ``x_c`` those of the box whatever the interior nodes."""
+    mesh = distorted_box_L3()
+    assert not np.allclose(mesh.cell_volumes, mesh.cell_volumes[0])  # the cells really differ
+    p = discretize3d(box_scenario(damage=0.91), mesh)
+    X = mesh.nodes
+    mean = linear_field(X, G)
+    U = 2 * mean - p.U_before
+    g, b0 = np.array([-0.013, 0.021, 0.017]), 0.55
+    beta = b0 + X @ g
+    V, centre = L3.prod(), L3 / 2
+    e = 0.5 * (G + G.T)
+    norm = np.sqrt(np.sum(e**2))  # E:E, the strain vector's Euclidean norm
+    values = F.objective_terms(p, U, beta, Q)
+    expected = {
+        "concave_dissipation": 2 * LAM / R * norm**R * V,
+        "plastic_dissipation": 2 * MU / Q * norm**Q * 0.5 * (0.91 + b0 + g @ centre) * V,
+        "damage_gradient": K * (g @ g) * V,
+        "cohesion": 2 * W * (1 - b0 - g @ centre) * V,
+    }
+    for name, value in expected.items():
+        assert values[name] == pytest.approx(value, rel=1e-12), name
 
 
 # ------------------------------------------------------------------ plane strain
