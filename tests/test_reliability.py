@@ -247,8 +247,12 @@ def test_without_the_concave_term_rigid_points_do_not_spoil_the_kkt_residual(q):
 @pytest.mark.slow
 def test_interrupt_stops_promptly_and_keeps_the_checkpoint(tmp_path):
     path, out = write_toml(tmp_path, LONG), tmp_path / "out"
+    # Ctrl-C's default in the run, whatever this process inherited: a shell ignores SIGINT
+    # in the commands it starts in the background (`nohup`, `&` without job control), and
+    # a Python started with SIGINT ignored never raises KeyboardInterrupt
     proc = subprocess.Popen(cli_process(str(path), "--out", str(out), "--quiet"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while signature(out / "checkpoint.npz") is None and time.monotonic() < deadline:
         time.sleep(0.005)
