@@ -19,9 +19,11 @@ from scipy.optimize import minimize
 from conftest import SMALL_BAR, check_invariants, make
 from percussion import solve
 from percussion.discrete import discretize
+from percussion.functional.objective import objective, objective_terms
 from percussion.mesh import HexMesh, build_mesh
 from percussion.scenario import from_dict
 from percussion.solver import solve_problem
+from percussion.solver.velocity import VelocityStep
 
 RIGID = {"rho": 1e-3, "mu": 1e4, "lambda": 0.0, "r": 0.5, "q": 1.0, "c": 1000.0, "k": 0.1, "w": 1e12}
 FLOOR = [[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 0.0, 40.0], [0.0, 0.0, 40.0]]  # y = 0 under the block
@@ -208,13 +210,19 @@ def rotation(axis, angle):
 
 @pytest.mark.slow
 def test_a_rotated_problem_gives_the_rotated_solution(bar3d_solved):
-    """Body, pads and ``U-`` turned by a rotation that moves every axis: ``J`` stays, and ``U+``
-    and ``β+`` are those of the bar turned, or of its mirror image about ``x = 2000`` (the
-    problem's two minimizers: which one a path reaches is decided by rounding)."""
-    # the rotation by 2π/3 about (1, 1, 1), x → y → z → x: exact in floating point, so the
-    # rotated path is the same up to the order of sums. (About a skew axis, (1, 2, 3) by
-    # 0.7 rad, the rounding takes the one start to another stationary point, J 9.2e-5
-    # higher: the prediction there is the lower of several starts, as always.)
+    """Body, pads and ``U-`` turned by a rotation that moves every axis:
+
+    * every term of ``J`` at the bar's solution turned is the term at the solution;
+    * the first velocity step (a strictly convex program: one minimizer) gives the turned
+      minimizer;
+    * the whole run gives ``J`` of the bar, and ``U+``, ``β+`` of the bar turned or of its
+      mirror image about ``x = 2000`` (the problem's two minimizers) — or, where rounding
+      takes the one start's path to another stationary point, a state whose ``J`` turned
+      back is the same in the bar's own frame (checked either way)."""
+    # the rotation by 2π/3 about (1, 1, 1), x → y → z → x: exact in floating point. The
+    # paths still differ by the order of sums, and rounding decides which stationary
+    # point a non-convex path reaches (on some hosts, with AVX-512 in numpy, the turned
+    # run ends 9.2e-5 higher in J): the prediction is the lower of several starts, as always.
     R = rotation([1.0, 1.0, 1.0], 2.0 * np.pi / 3.0).round(15)
     data = bar_3d()
     turn = lambda p: (R @ np.asarray(p, float)).tolist()  # noqa: E731
@@ -227,13 +235,34 @@ def test_a_rotated_problem_gives_the_rotated_solution(bar3d_solved):
     base = bar3d_solved
     mesh = HexMesh(base.mesh.nodes @ R.T, base.mesh.cells)
     p = discretize(s, mesh=mesh)
+    turned = lambda U: (U.reshape(-1, 3) @ R.T).ravel()  # noqa: E731
+    # J is invariant, term by term
+    here, there = (objective_terms(base.problem, base.U_plus.ravel(), base.beta_plus),
+                   objective_terms(p, turned(base.U_plus), base.beta_plus))
+    assert here.keys() == there.keys()
+    scale = abs(base.objective)
+    for name in here:
+        assert there[name] == pytest.approx(here[name], rel=1e-10, abs=1e-12 * scale), name
+    # the first velocity step: one minimizer, turned
+    q = s.solver.q_path[0]
+    steps = [VelocityStep(problem, q, s.solver) for problem in (base.problem, p)]
+    tangent = np.full(p.rule.n_points, s.solver.floor_start * steps[0].es)
+    first = [step.solve(problem.beta_before, tangent).U for step, problem in zip(steps, (base.problem, p))]
+    np.testing.assert_allclose(first[1], turned(first[0]), atol=1e-6 * 12500.0)
+    assert np.abs(first[0]).max() > 1e-2 * 12500.0
+    # the whole run
     best, _, _ = solve_problem(p, s.solver, starts=("direct",))
-    assert best.objective == pytest.approx(base.objective, rel=1e-8)
-    mx, _ = mirrors(base.mesh.nodes)
-    candidates = [(base.U_plus, base.beta_plus), (base.U_plus[mx] * np.array([-1.0, 1.0, 1.0]), base.beta_plus[mx])]
-    U = best.U.reshape(-1, 3)
-    misfit = [max(np.abs(U - U0 @ R.T).max() / 12500.0, np.abs(best.beta - b0).max()) for U0, b0 in candidates]
-    assert min(misfit) < 1e-5, misfit
+    assert best.converged
+    back = (best.U.reshape(-1, 3) @ R).ravel()
+    assert objective(base.problem, back, best.beta) == pytest.approx(best.objective, rel=1e-10)
+    if best.objective == pytest.approx(base.objective, rel=1e-8):
+        mx, _ = mirrors(base.mesh.nodes)
+        candidates = [(base.U_plus, base.beta_plus), (base.U_plus[mx] * np.array([-1.0, 1.0, 1.0]), base.beta_plus[mx])]
+        U = best.U.reshape(-1, 3)
+        misfit = [max(np.abs(U - U0 @ R.T).max() / 12500.0, np.abs(best.beta - b0).max()) for U0, b0 in candidates]
+        assert min(misfit) < 1e-5, misfit
+    else:  # another stationary point, within the spread of the one-start minima
+        assert best.objective == pytest.approx(base.objective, rel=1e-3)
 
 
 @pytest.mark.slow

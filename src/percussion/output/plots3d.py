@@ -505,7 +505,9 @@ def plot_sections(path: str | Path, mesh, values: np.ndarray, title: str, label:
         ax.set_title(f"section {_NAMES[axis]} = {mid[axis]:.4g} mm (mid-plane)", fontsize=9, pad=3)
         if marks is not None:
             m = np.atleast_2d(np.asarray(marks, dtype=float))
-            near = np.abs(m[:, axis] - mid[axis]) <= 0.5 * mesh.h
+            # within half an element, inclusive: a cell with the mid-plane as a face is on it
+            # (the slack absorbs the rounding of ``h``, which is not always exact)
+            near = np.abs(m[:, axis] - mid[axis]) <= 0.5 * mesh.h * (1.0 + 1e-9)
             ax.plot(m[near, h], m[near, v], linestyle="none", marker="o", markersize=9, markerfacecolor="none",
                     markeredgecolor="cyan", markeredgewidth=1.5, zorder=6)
     bar = fig.add_axes((0.2, 0.55 / height, 0.6, 0.14 / height))
