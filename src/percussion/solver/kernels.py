@@ -286,10 +286,11 @@ def max_step(s, ds, z, dz, sl, dsl, y, dy):
 
 @_jit
 def gap_after(s, ds, z, dz, sl, dsl, y, dy, alpha):
-    """The complementarity gap ``(s + αΔs)ᵀ(z + αΔz) + (s_l + αΔs_l)ᵀ(y + αΔy)``."""
+    """The complementarity gap ``(s + αΔs)ᵀ(z + αΔz) + (s_l + αΔs_l)ᵀ(y + αΔy)`` (cones
+    of any size: both kernel sets use it)."""
     total = 0.0
     for g in range(s.shape[1]):
-        for k in range(4):
+        for k in range(s.shape[0]):
             total += (s[k, g] + alpha * ds[k, g]) * (z[k, g] + alpha * dz[k, g])
     for i in range(sl.shape[0]):
         total += (sl[i] + alpha * dsl[i]) * (y[i] + alpha * dy[i])

@@ -36,7 +36,6 @@ __all__ = [
     "assemble_general",
     "complementarity_rhs_general",
     "cone_residuals_general",
-    "gap_after_general",
     "inside_after_general",
     "max_step_general",
     "nt_scaling_general",
@@ -292,41 +291,23 @@ def max_step_general(s, ds, z, dz, sl, dsl, y, dy):
 
 
 @_jit
-def gap_after_general(s, ds, z, dz, sl, dsl, y, dy, alpha):
-    """The complementarity gap ``(s + αΔs)ᵀ(z + αΔz) + (s_l + αΔs_l)ᵀ(y + αΔy)``."""
-    total = 0.0
-    nk = s.shape[0]
-    for g in range(s.shape[1]):
-        for k in range(nk):
-            total += (s[k, g] + alpha * ds[k, g]) * (z[k, g] + alpha * dz[k, g])
-    for i in range(sl.shape[0]):
-        total += (sl[i] + alpha * dsl[i]) * (y[i] + alpha * dy[i])
-    return total
+def _inside_after(v, dv, g, alpha):
+    """Whether cone ``g`` of ``v + αΔv`` is strictly inside (``v0 > 0`` and
+    ``det = (v0 − ||v1||)(v0 + ||v1||) > 0``)."""
+    v0 = v[0, g] + alpha * dv[0, g]
+    vv = 0.0
+    for k in range(1, v.shape[0]):
+        x = v[k, g] + alpha * dv[k, g]
+        vv += x * x
+    r = math.sqrt(vv)
+    return v0 > 0 and (v0 - r) * (v0 + r) > 0
 
 
 @_jit
 def inside_after_general(s, ds, z, dz, alpha):
-    """Whether ``s + αΔs`` and ``z + αΔz`` are strictly inside every cone
-    (``v0 > 0`` and ``det v = (v0 − ||v1||)(v0 + ||v1||) > 0``)."""
-    nk = s.shape[0]
+    """Whether ``s + αΔs`` and ``z + αΔz`` are strictly inside every cone."""
     for g in range(s.shape[1]):
-        v0 = s[0, g] + alpha * ds[0, g]
-        v = s[1, g] + alpha * ds[1, g]
-        vv = v * v
-        for k in range(2, nk):
-            v = s[k, g] + alpha * ds[k, g]
-            vv += v * v
-        r = math.sqrt(vv)
-        if not (v0 > 0 and (v0 - r) * (v0 + r) > 0):
-            return False
-        v0 = z[0, g] + alpha * dz[0, g]
-        v = z[1, g] + alpha * dz[1, g]
-        vv = v * v
-        for k in range(2, nk):
-            v = z[k, g] + alpha * dz[k, g]
-            vv += v * v
-        r = math.sqrt(vv)
-        if not (v0 > 0 and (v0 - r) * (v0 + r) > 0):
+        if not (_inside_after(s, ds, g, alpha) and _inside_after(z, dz, g, alpha)):
             return False
     return True
 
@@ -436,7 +417,6 @@ def warm_up_general() -> None:
     cone_residuals_general(w, eta, d2, r_t, R3, ds, dz)
     sl = np.ones(2)
     max_step_general(s, ds, s, dz, sl, sl.copy(), sl.copy(), sl.copy())
-    gap_after_general(s, ds, s, dz, sl, sl.copy(), sl.copy(), sl.copy(), 0.5)
     inside_after_general(s, ds, s, dz, 0.5)
     restore_stationarity_general(s, s.copy(), a, b, 1.01, 1e-8)
 
@@ -453,7 +433,6 @@ class NumbaKernelsGeneral(NumbaKernels):
     point_terms = staticmethod(point_terms_general)
     scaling = staticmethod(nt_scaling_general)
     max_step = staticmethod(max_step_general)
-    gap_after = staticmethod(gap_after_general)
     inside_after = staticmethod(inside_after_general)
     restore_stationarity = staticmethod(restore_stationarity_general)
     _reduce_rhs = staticmethod(reduce_rhs_general)
