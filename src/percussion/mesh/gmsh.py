@@ -98,6 +98,33 @@ def _onto_circles(xy: np.ndarray, cx: float, cy: float, inner_radius: float, out
         xy[on] = (cx, cy) + d[on] * (r / radius[on])[:, None]
 
 
+def _ring_elements(name: str, cx: float, cy: float, inner_radius: float, outer_radius: float, n_radial: int,
+                   n_around: int, thickness: float | None = None, layers: int = 1):
+    """One gmsh session: the structured ring's surfaces (:func:`_ring_surfaces`,
+    :func:`_structure`), extruded along z by ``thickness`` in ``layers`` recombined layers
+    when ``thickness`` is given; returns gmsh's node tags and coordinates and the element
+    types and nodes of the top dimension (2, or 3 when extruded)."""
+    import gmsh  # imported here: only the rings need it
+
+    dim = 2 if thickness is None else 3
+    with _LOCK:
+        _start(gmsh, name)
+        try:
+            geo = gmsh.model.geo
+            surfaces, arcs, radials = _ring_surfaces(geo, cx, cy, inner_radius, outer_radius)
+            if thickness is not None:
+                geo.extrude([(2, s) for s in surfaces], 0.0, 0.0, thickness, numElements=[layers], recombine=True)
+            geo.synchronize()
+            mesh = gmsh.model.mesh
+            _structure(mesh, surfaces, arcs, radials, n_radial, n_around)
+            mesh.generate(dim)
+            tags, coords, _ = mesh.getNodes()
+            types, _, element_nodes = mesh.getElements(dim)
+        finally:
+            gmsh.finalize()
+    return tags, coords, types, element_nodes
+
+
 def annulus(center, inner_radius: float, outer_radius: float, size: float) -> QuadMesh:
     """Quadrilateral mesh of the ring ``inner_radius <= |x − center| <= outer_radius``.
 
@@ -110,22 +137,8 @@ def annulus(center, inner_radius: float, outer_radius: float, size: float) -> Qu
     cx, cy = (float(c) for c in center)
     inner_radius, outer_radius, size = float(inner_radius), float(outer_radius), float(size)
     n_radial, n_around = annulus_divisions(inner_radius, outer_radius, size)
-    import gmsh  # imported here: only the annulus needs it
-
-    with _LOCK:
-        _start(gmsh, "annulus")
-        try:
-            geo = gmsh.model.geo
-            surfaces, arcs, radials = _ring_surfaces(geo, cx, cy, inner_radius, outer_radius)
-            geo.synchronize()
-            mesh = gmsh.model.mesh
-            _structure(mesh, surfaces, arcs, radials, n_radial, n_around)
-            mesh.generate(2)
-            tags, coords, _ = mesh.getNodes()
-            types, _, element_nodes = mesh.getElements(2)
-        finally:
-            gmsh.finalize()
-
+    tags, coords, types, element_nodes = _ring_elements("annulus", cx, cy, inner_radius, outer_radius, n_radial,
+                                                        n_around)
     if list(types) != [_GMSH_QUAD]:
         raise MeshError(f"gmsh made element types {list(types)} for the annulus, expected only quadrangles (3)")
     points, cells = _used_nodes(tags, coords, element_nodes[0], 4)
@@ -161,23 +174,8 @@ def thick_annulus(center, inner_radius: float, outer_radius: float, thickness: f
     layers = ring_layers(thickness, size, nz)
     if layers < 1:
         raise MeshError(f"a thick annulus needs at least one layer through its thickness, got {layers}")
-    import gmsh
-
-    with _LOCK:
-        _start(gmsh, "thick-annulus")
-        try:
-            geo = gmsh.model.geo
-            surfaces, arcs, radials = _ring_surfaces(geo, cx, cy, inner_radius, outer_radius)
-            geo.extrude([(2, s) for s in surfaces], 0.0, 0.0, thickness, numElements=[layers], recombine=True)
-            geo.synchronize()
-            mesh = gmsh.model.mesh
-            _structure(mesh, surfaces, arcs, radials, n_radial, n_around)
-            mesh.generate(3)
-            tags, coords, _ = mesh.getNodes()
-            types, _, element_nodes = mesh.getElements(3)
-        finally:
-            gmsh.finalize()
-
+    tags, coords, types, element_nodes = _ring_elements("thick-annulus", cx, cy, inner_radius, outer_radius, n_radial,
+                                                        n_around, thickness, layers)
     if list(types) != [_GMSH_HEXAHEDRON]:
         raise MeshError(f"gmsh made element types {list(types)} for the thick annulus, expected only hexahedra (5)")
     nodes, cells = _used_nodes(tags, coords, element_nodes[0], 8)
